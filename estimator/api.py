@@ -1,0 +1,45 @@
+"""``estimate(observations, method=...)``: one entry point for every estimator."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable
+from typing import Any
+
+from estimator.closed_form import estimate_exact, estimate_paper
+from estimator.errors import UnknownMethodError
+from estimator.geometry import check_observations
+from estimator.types import GraspObservation, PoseEstimate
+
+__all__ = ["METHODS", "estimate"]
+
+#: Estimators by name. Each takes a list of observations and keyword options.
+METHODS: dict[str, Callable[..., PoseEstimate]] = {
+    "paper": estimate_paper,
+    "exact": estimate_exact,
+}
+
+
+def estimate(
+    observations: Iterable[GraspObservation], method: str = "exact", **options: Any
+) -> PoseEstimate:
+    """Estimate the object pose in the reference frame from conformed grasps.
+
+    Args:
+        observations: The grasps, in execution order, all in one reference frame.
+        method: One of :data:`METHODS` — ``"paper"`` (the paper's eqs. 3–17, three grasps),
+            ``"exact"`` (Kabsch on jaw axes + linear offsets, any spanning set).
+        **options: Passed to the method (see each method's docstring).
+
+    Returns:
+        The :class:`PoseEstimate`.
+
+    Raises:
+        UnknownMethodError: If ``method`` is not a known name.
+        InvalidObservationError: If an item is not a :class:`GraspObservation`.
+        DegenerateGraspsError: If the grasps cannot pin the pose.
+    """
+    if method not in METHODS:
+        raise UnknownMethodError(
+            f"unknown method {method!r}; known methods: {', '.join(sorted(METHODS))}"
+        )
+    return METHODS[method](check_observations(observations), **options)

@@ -1,0 +1,162 @@
+"""Closed-form estimates from conformed grasps: the paper's sequence and an exact solution."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Literal
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from estimator import se3
+from estimator.errors import DegenerateGraspsError
+from estimator.geometry import check_spanning
+from estimator.measurement import commanded_poses, stacked_residuals
+from estimator.types import GraspObservation, PoseEstimate
+
+__all__ = ["estimate_exact", "estimate_paper"]
+
+
+def estimate_exact(
+    observations: Sequence[GraspObservation], *, min_angle_deg: float = 1.0
+) -> PoseEstimate:
+    """Exact closed form for three or more grasps whose jaw axes span 3-D.
+
+    The jaw axes alone fix the rotation: the planned axes ``a_k`` (object frame) and the
+    measured ones ``b_k`` (reference frame) satisfy ``b_k = R a_k``, a Wahba problem solved by
+    Kabsch (``scipy.spatial.transform.Rotation.align_vectors``, weighted by ``1/sigma_rot^2``).
+    Each grasp then gives the offset of the object along its jaw axis ``n_k = R a_k``,
+    ``n_k · p = n_k · (p_ref_grasp_k - R p_object_grasp_k)``: a linear system in the position,
+    solved by weighted least squares (exact for three grasps).
+
+    On noise-free data the estimate is exact to floating-point precision for any non-parallel,
+    spanning set of grasps, orthogonal or not. With noise it is consistent but not the
+    maximum-likelihood estimate (see ``method="gtsam"`` / ``"casadi"``); no covariance is given.
+
+    Args:
+        observations: Three or more grasps.
+        min_angle_deg: Degeneracy threshold, see :func:`estimator.geometry.check_spanning`.
+
+    Returns:
+        The estimate, ``method="exact"``, ``covariance=None``.
+
+    Raises:
+        DegenerateGraspsError: Fewer than three grasps, or axes that do not span 3-D.
+    """
+    check_spanning(observations, min_angle_deg=min_angle_deg)
+    a = np.array([o.axis_object for o in observations])
+    b = np.array([o.axis_ref for o in observations])
+    w_rot = np.array([1.0 / o.sigma_rotation**2 for o in observations])
+    rot, _ = Rotation.align_vectors(b, a, weights=w_rot)
+    R = rot.as_matrix()
+    n = a @ R.T
+    rhs = np.einsum(
+        "ij,ij->i",
+        n,
+        np.array([o.T_ref_grasp[:3, 3] - R @ o.T_object_grasp[:3, 3] for o in observations]),
+    )
+    w_pos = np.array([1.0 / o.sigma_translation for o in observations])
+    p, *_ = np.linalg.lstsq(n * w_pos[:, None], rhs * w_pos, rcond=None)
+    T = se3.make_pose(R, p)
+    return PoseEstimate(T, "exact", stacked_residuals(T, observations))
+
+
+def estimate_paper(
+    observations: Sequence[GraspObservation],
+    *,
+    eq17: Literal["printed", "corrected"] = "printed",
+    min_angle_deg: float = 1.0,
+) -> PoseEstimate:
+    """The paper's closed form, eqs. (3)–(17), with its frames made consistent.
+
+    Needs exactly three grasps. Grasp 1 gives the "ideal" pose (eqs. 3–4); the rotation of
+    grasp 2 relative to its commanded pose gives the spin about grasp 1's jaw axis (eqs. 7–8);
+    grasp 2's measured position gives the position up to a slide along
+    ``d = n1 × n2 / |n1 × n2|`` (eqs. 9–16); the displacement of grasp 3 from its commanded pose
+    gives that slide (eq. 17).
+
+    Deviations from the printed text, each needed for the equations to mean one thing:
+
+    - Eq. (7) takes ``R_diff = R_sim^T R_real`` (grasp 2's own frame) and measures its angle
+      about ``r_g1,2``, a reference-frame axis. Here the difference is taken in the reference
+      frame, ``R_diff = R_real R_sim^T``, and the angle is the projection of its rotation vector
+      on ``r_g1,2``. (Equivalently: the body difference about ``R_sim^T r_g1,2``.)
+    - Eqs. (6) and (8) right-multiply ``exp(theta [r_g1,2]x)``, a rotation about a
+      reference-frame axis, onto the object's orientation, which applies it about the object-frame
+      axis of the same coordinates: degrees of error whenever the object frame is not aligned with
+      the reference frame. Here it left-multiplies: ``R_real = exp(theta [r]x) R_ideal``.
+    - Eq. (9) needs the object's "simulated" pose relative to grasp 2. The commanded grasp 2 is the
+      planned relative pose to the hand holding the object, so this is ``inv(T_object_grasp[1])``;
+      it is used directly, which also holds when ``T_ref_grasp_commanded`` is given explicitly.
+    - With ``eq17="corrected"`` the printed projection ``eps = d · Δp3`` (which returns
+      ``eps cos²(n3, d)`` because admittance moves the third jaw along its own axis ``n3``) is
+      replaced by ``eps = (n3 · Δp3) / (n3 · d)``. The default is the printed form.
+
+    What remains approximate by construction: eq. (7) assumes the whole rotation difference of
+    grasp 2 is a spin about grasp 1's axis, and eqs. (13)–(16) assume grasp 2's in-plane
+    position error lies in grasp 1's pad plane. Both hold only when jaw axes 1 and 2 are
+    orthogonal; ``method="exact"`` has neither assumption.
+
+    Args:
+        observations: Exactly three grasps; grasps 2 and 3 use their commanded poses
+            (explicit, or derived as in :func:`estimator.commanded_poses`).
+        eq17: ``"printed"`` (the paper) or ``"corrected"``.
+        min_angle_deg: Degeneracy threshold, see :func:`estimator.geometry.check_spanning`.
+
+    Returns:
+        The estimate, ``method="paper"``, ``covariance=None``.
+
+    Raises:
+        DegenerateGraspsError: Not exactly three grasps, or axes that do not span 3-D.
+        ValueError: If ``eq17`` is not one of the two names.
+    """
+    if len(observations) != 3:
+        raise DegenerateGraspsError(
+            f"the paper's closed form takes exactly 3 grasps, got {len(observations)}; "
+            "use method='exact' or an optimised method for other counts"
+        )
+    if eq17 not in ("printed", "corrected"):
+        raise ValueError(f"eq17 must be 'printed' or 'corrected', got {eq17!r}")
+    check_spanning(observations, min_angle_deg=min_angle_deg)
+    o1, o2, o3 = observations
+    _, T_ref_g2_cmd, T_ref_g3_cmd = commanded_poses(observations)
+    assert T_ref_g2_cmd is not None and T_ref_g3_cmd is not None  # k > 0 always derivable
+
+    # (3)-(4): the object pose if grasp 1 had moved nothing.
+    T_g1_object_sim = se3.inverse(o1.T_object_grasp)
+    T_ref_object_ideal1 = o1.T_ref_grasp @ T_g1_object_sim
+    r_g1 = o1.T_ref_grasp[:3, :3]
+
+    # (7): the spin about grasp 1's jaw axis (column 2), from grasp 2's rotation difference.
+    R_ref_g2 = o2.T_ref_grasp[:3, :3]
+    R_diff = R_ref_g2 @ T_ref_g2_cmd[:3, :3].T
+    theta = float(Rotation.from_matrix(R_diff).as_rotvec() @ r_g1[:, 1])
+    # (5), (6), (8): R_err about a reference-frame axis, composed on the left.
+    R_err = Rotation.from_rotvec(theta * r_g1[:, 1]).as_matrix()
+    R_ref_object = R_err @ T_ref_object_ideal1[:3, :3]
+
+    # (9): the object's planned pose relative to grasp 2.
+    T_g2_object_sim = se3.inverse(o2.T_object_grasp)
+    # (12), (11): the relative position corrected with the identified rotation.
+    R_g2_object_real = R_ref_g2.T @ R_ref_object
+    p_g2_object_real = R_g2_object_real @ T_g2_object_sim[:3, :3].T @ T_g2_object_sim[:3, 3]
+    # (10): the object position if grasp 2 had moved nothing in its pad plane.
+    p_ref_object_ideal2 = o2.T_ref_grasp[:3, 3] + R_ref_g2 @ p_g2_object_real
+
+    # (15): the one direction allowed by both pad planes.
+    n1 = np.cross(r_g1[:, 0], r_g1[:, 2])
+    n2 = np.cross(R_ref_g2[:, 0], R_ref_g2[:, 2])
+    d = np.cross(n1, n2)
+    d /= np.linalg.norm(d)
+
+    # (17): the slide from grasp 3's displacement by admittance.
+    dp3 = o3.T_ref_grasp[:3, 3] - T_ref_g3_cmd[:3, 3]
+    if eq17 == "printed":
+        eps = float(d @ dp3)
+    else:
+        n3 = o3.T_ref_grasp[:3, 1]
+        eps = float(n3 @ dp3) / float(n3 @ d)
+    # (16)
+    p_ref_object = p_ref_object_ideal2 + eps * d
+    T = se3.make_pose(R_ref_object, p_ref_object)
+    return PoseEstimate(T, "paper", stacked_residuals(T, observations), info={"eq17": eq17})

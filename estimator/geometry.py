@@ -1,0 +1,91 @@
+"""Can a set of grasps pin a pose? Checks on the planned jaw axes, with precise diagnostics."""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from estimator.errors import DegenerateGraspsError, InvalidObservationError
+from estimator.types import GraspObservation
+
+__all__ = ["axis_angle_deg", "check_observations", "check_spanning"]
+
+#: Default smallest angle (deg) between two jaw axes, and of any axis out of the plane of the
+#: others, below which a set of grasps is rejected as degenerate.
+MIN_AXIS_ANGLE_DEG = 1.0
+
+
+def axis_angle_deg(a: np.ndarray, b: np.ndarray) -> float:
+    """Angle between two axes with the sign ignored, degrees in ``[0, 90]``."""
+    c = abs(float(np.dot(a, b))) / (np.linalg.norm(a) * np.linalg.norm(b))
+    return math.degrees(math.acos(min(1.0, c)))
+
+
+def check_observations(observations: object) -> list[GraspObservation]:
+    """Return ``observations`` as a list, raising if an item is not a :class:`GraspObservation`."""
+    if isinstance(observations, GraspObservation):
+        raise InvalidObservationError(
+            "expected a sequence of GraspObservation, got a single GraspObservation"
+        )
+    try:
+        obs = list(observations)  # type: ignore[call-overload]
+    except TypeError as exc:
+        raise InvalidObservationError(
+            f"expected a sequence of GraspObservation, got {type(observations).__name__}"
+        ) from exc
+    for k, o in enumerate(obs):
+        if not isinstance(o, GraspObservation):
+            raise InvalidObservationError(
+                f"observations[{k}] is a {type(o).__name__}, not a GraspObservation"
+            )
+    return obs
+
+
+def check_spanning(
+    observations: Sequence[GraspObservation],
+    *,
+    min_angle_deg: float = MIN_AXIS_ANGLE_DEG,
+    min_count: int = 3,
+) -> None:
+    """Raise unless the planned jaw axes of the grasps span 3-D.
+
+    Args:
+        observations: The grasps; their object-frame jaw axes are checked.
+        min_angle_deg: Smallest acceptable angle between two axes of a triplet, and of the
+            set out of its best-fit plane, degrees.
+        min_count: Smallest number of grasps accepted.
+
+    Raises:
+        DegenerateGraspsError: Too few grasps; for three grasps, two axes closer than
+            ``min_angle_deg`` (naming the pair and the angle); in general, every axis within
+            ``min_angle_deg`` of one plane (naming the plane normal and the largest angle).
+    """
+    n = len(observations)
+    if n < min_count:
+        raise DegenerateGraspsError(
+            f"{n} grasp(s) given: at least {min_count} with non-parallel jaw axes are needed "
+            "to pin all six pose coordinates (each grasp pins 3)"
+        )
+    axes = np.array([o.axis_object for o in observations])
+    if n == 3:
+        for i, j in itertools.combinations(range(3), 2):
+            angle = axis_angle_deg(axes[i], axes[j])
+            if angle < min_angle_deg:
+                raise DegenerateGraspsError(
+                    f"jaw axes of grasps {i} and {j} are parallel: {angle:.4g} deg apart "
+                    f"(< {min_angle_deg} deg), axes {axes[i].round(6).tolist()} and "
+                    f"{axes[j].round(6).tolist()} in the object frame"
+                )
+    _, _, Vt = np.linalg.svd(axes)
+    normal = Vt[-1]
+    out_of_plane = np.degrees(np.arcsin(np.clip(np.abs(axes @ normal), 0.0, 1.0)))
+    worst = float(np.max(out_of_plane))
+    if worst < min_angle_deg:
+        raise DegenerateGraspsError(
+            f"jaw axes of grasps {list(range(n))} do not span 3-D: all lie within {worst:.4g} "
+            f"deg (< {min_angle_deg} deg) of the plane normal to {normal.round(6).tolist()} "
+            "(object frame); translation along that normal is not observable"
+        )

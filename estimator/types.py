@@ -1,0 +1,144 @@
+"""Value objects of the estimator: what a grasp measured, and what an estimator concluded."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from estimator.errors import InvalidObservationError
+from estimator.se3 import validate_pose
+
+__all__ = ["GraspObservation", "PoseEstimate"]
+
+#: Default std of the jaw's offset along its own axis, m (0.2 mm).
+DEFAULT_SIGMA_TRANSLATION = 2e-4
+#: Default std of each of the two pad-tilt angles, rad (0.1 deg).
+DEFAULT_SIGMA_ROTATION = math.radians(0.1)
+
+
+def _frozen(A: np.ndarray) -> np.ndarray:
+    A = A.copy()
+    A.setflags(write=False)
+    return A
+
+
+@dataclass(frozen=True, eq=False)
+class GraspObservation:
+    """One conformed grasp: where the jaw was planned on the object and where it was measured.
+
+    Attributes:
+        T_object_grasp: ``(4, 4) float``, planned jaw pose in the object frame (metres). Column 2
+            (y) is the jaw opening axis.
+        T_ref_grasp: ``(4, 4) float``, measured jaw pose after conforming, in the reference frame
+            (metres): the frame in which the object did not move between grasps.
+        T_ref_grasp_commanded: ``(4, 4) float`` or ``None``, jaw pose before conforming, in the
+            reference frame. ``None`` means the planned relative pose to the previous grasp,
+            ``T_ref_grasp[k-1] @ inv(T_object_grasp[k-1]) @ T_object_grasp[k]``
+            (see :func:`estimator.commanded_poses`); only the paper's closed form uses it.
+        sigma_translation: Std of the measured offset along the jaw axis, m. Default 0.2 mm.
+        sigma_rotation: Std of each of the two pad-tilt angles, rad. Default 0.1 deg.
+        arm: Name of the arm that made the grasp (``"a"``, ``"b"``, ...), or ``None``. The
+            multi-trial calibration uses it to know which grasps carry an arm's bias.
+
+    Raises:
+        InvalidObservationError: If a pose is malformed or a sigma is not positive and finite.
+    """
+
+    T_object_grasp: np.ndarray
+    T_ref_grasp: np.ndarray
+    T_ref_grasp_commanded: np.ndarray | None = None
+    sigma_translation: float = DEFAULT_SIGMA_TRANSLATION
+    sigma_rotation: float = DEFAULT_SIGMA_ROTATION
+    arm: str | None = None
+
+    def __post_init__(self) -> None:
+        try:
+            for name in ("T_object_grasp", "T_ref_grasp", "T_ref_grasp_commanded"):
+                value = getattr(self, name)
+                if value is None and name == "T_ref_grasp_commanded":
+                    continue
+                object.__setattr__(self, name, _frozen(validate_pose(value, name)))
+        except InvalidObservationError:
+            raise
+        except ValueError as exc:
+            raise InvalidObservationError(str(exc)) from exc
+        for name in ("sigma_translation", "sigma_rotation"):
+            value = getattr(self, name)
+            ok = isinstance(value, int | float | np.floating | np.integer) and not isinstance(
+                value, bool
+            )
+            if not ok or not math.isfinite(value) or value <= 0:
+                raise InvalidObservationError(
+                    f"{name} must be a positive finite number, got {value!r}"
+                )
+            object.__setattr__(self, name, float(value))
+        if self.arm is not None and not isinstance(self.arm, str):
+            raise InvalidObservationError(f"arm must be a string or None, got {self.arm!r}")
+
+    @property
+    def axis_object(self) -> np.ndarray:
+        """``(3,) float``: planned jaw axis in the object frame."""
+        return self.T_object_grasp[:3, 1]
+
+    @property
+    def axis_ref(self) -> np.ndarray:
+        """``(3,) float``: measured jaw axis in the reference frame."""
+        return self.T_ref_grasp[:3, 1]
+
+    @property
+    def sqrt_information(self) -> np.ndarray:
+        """``(3,) float``: whitening weights of ``[omega_x, omega_z, v_y]`` (1/rad, 1/m)."""
+        return np.array(
+            [1.0 / self.sigma_rotation, 1.0 / self.sigma_rotation, 1.0 / self.sigma_translation]
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class PoseEstimate:
+    """An estimator's answer: the object pose, its uncertainty and how well the grasps agree.
+
+    Attributes:
+        T_ref_object: ``(4, 4) float``, estimated object pose in the reference frame (metres).
+        method: Name of the method that produced it (``"paper"``, ``"exact"``, ...).
+        residuals: ``(N, 3) float``, dimensionless: per grasp the whitened pinned components
+            ``[omega_x / sigma_rot, omega_z / sigma_rot, v_y / sigma_trans]`` of
+            ``log(inv(T_ref_object @ T_object_grasp) @ T_ref_grasp)`` at the estimate.
+        covariance: ``(6, 6) float`` covariance of the body perturbation ``[omega, v]``
+            (rad, m) of ``T_ref_object``, or ``None`` for methods that give none.
+        info: Method-specific extras (iterations, timings, diagnostics), read-only by convention.
+    """
+
+    T_ref_object: np.ndarray
+    method: str
+    residuals: np.ndarray
+    covariance: np.ndarray | None = None
+    info: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "T_ref_object", _frozen(np.asarray(self.T_ref_object, float)))
+        object.__setattr__(self, "residuals", _frozen(np.asarray(self.residuals, float)))
+        if self.covariance is not None:
+            object.__setattr__(self, "covariance", _frozen(np.asarray(self.covariance, float)))
+
+    @property
+    def chi2(self) -> np.ndarray:
+        """``(N,) float``: per-grasp chi-square of the whitened residual (3 dof each)."""
+        return np.sum(self.residuals**2, axis=1)
+
+    @property
+    def cost(self) -> float:
+        """Half the total squared whitened residual (the least-squares cost)."""
+        return 0.5 * float(np.sum(self.residuals**2))
+
+    @property
+    def position(self) -> np.ndarray:
+        """``(3,) float``: estimated object origin in the reference frame, m."""
+        return self.T_ref_object[:3, 3]
+
+    @property
+    def rotation(self) -> np.ndarray:
+        """``(3, 3) float``: estimated object orientation in the reference frame."""
+        return self.T_ref_object[:3, :3]

@@ -1,0 +1,69 @@
+"""The main demo: regrasp the paper's L bar (kinematic model) and compare every estimator.
+
+Run ``python -m sim.demo`` (options: ``--object diamond_l``, ``--seed 3``, ``--noise-free``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from collections.abc import Sequence
+
+import numpy as np
+
+import estimator
+from estimator import se3
+from planning.paper_grasps import PAPER_OBJECTS, paper_grasps
+from sim.kinematic import KinematicConfig, simulate_grasps
+
+__all__ = ["main", "pose_difference"]
+
+
+def pose_difference(T_true: np.ndarray, T_est: np.ndarray) -> tuple[float, float]:
+    """Position error (m) and rotation error (rad) of ``T_est`` against ``T_true``."""
+    dp = float(np.linalg.norm(T_est[:3, 3] - T_true[:3, 3]))
+    dR = T_true[:3, :3].T @ T_est[:3, :3]
+    angle = math.acos(max(-1.0, min(1.0, 0.5 * (np.trace(dR) - 1.0))))
+    return dp, angle
+
+
+def _format_pose(T: np.ndarray) -> str:
+    rotvec = se3.log(T)[:3]
+    p = T[:3, 3] * 1e3
+    r = np.degrees(rotvec)
+    return (f"p = [{p[0]:9.4f} {p[1]:9.4f} {p[2]:9.4f}] mm   "
+            f"rotvec = [{r[0]:8.4f} {r[1]:8.4f} {r[2]:8.4f}] deg")
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the demo and print truth vs estimates; returns the process exit code."""
+    parser = argparse.ArgumentParser(prog="python -m sim.demo", description=__doc__)
+    parser.add_argument("--object", choices=PAPER_OBJECTS, default="l_bar")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--noise-free", action="store_true", help="no measurement noise")
+    args = parser.parse_args(argv)
+
+    rng = np.random.default_rng(args.seed)
+    config = KinematicConfig(
+        noise_translation=0.0 if args.noise_free else 2e-4,
+        noise_rotation=0.0 if args.noise_free else math.radians(0.1),
+    )
+    T_placed = se3.make_pose(np.eye(3), [0.4, 0.0, 0.02])
+    trial = simulate_grasps(paper_grasps(args.object), rng, T_ref_object_placed=T_placed,
+                            config=config)
+    out = sys.stdout
+    out.write(f"object {args.object}, seed {args.seed}, "
+              f"{'noise-free' if args.noise_free else 'noise 0.2 mm / 0.1 deg'}\n")
+    out.write(f"{'assumed':>8}  {_format_pose(trial.T_ref_object_assumed)}\n")
+    out.write(f"{'truth':>8}  {_format_pose(trial.T_ref_object_true)}\n")
+    for method in estimator.METHODS:
+        est = estimator.estimate(trial.observations, method=method)
+        dp, dr = pose_difference(trial.T_ref_object_true, est.T_ref_object)
+        out.write(f"{method:>8}  {_format_pose(est.T_ref_object)}   "
+                  f"error {dp * 1e3:.4f} mm {math.degrees(dr):.4f} deg\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,190 @@
+"""A kinematic model of conforming grasps: the fast ground-truth generator.
+
+No dynamics and no MuJoCo: each grasp ends where the flat pads force it to. Grasp 1 is
+position-controlled — the jaw goes where it is commanded and the object, pushed by the pads,
+conforms to it (its pinned coordinates relative to the jaw become exact; spin about the jaw axis
+and the slide in the pad plane keep the placement error). Grasps 2..n are commanded at the
+planned pose relative to the hand holding the object and conform by admittance: the jaw tilts
+onto the true jaw axis and slides along it until both pads touch. Encoder-level measurement
+noise then enters the pinned components.
+
+All poses are in one reference frame in which the object does not move between grasps.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from estimator import GraspObservation, se3
+from estimator.measurement import PINNED
+
+__all__ = ["KinematicConfig", "KinematicTrial", "free_part", "simulate_grasps"]
+
+
+@dataclass(frozen=True)
+class KinematicConfig:
+    """Uncertainties of a kinematic trial.
+
+    Attributes:
+        placement_sigma_position: Std of each component of the planner's error on the object
+            position (object body frame), m.
+        placement_sigma_rotation: Std of each component of the planner's error on the object
+            orientation (rotation vector, object body frame), rad.
+        noise_translation: Std of the measured jaw offset along its axis, m (0: noise-free).
+        noise_rotation: Std of each measured pad-tilt angle, rad (0: noise-free).
+        sigma_translation: The std the observations declare to the estimator, m.
+        sigma_rotation: The tilt std the observations declare, rad.
+        arms: Arm names assigned to the grasps in turn (the hands alternate in a handover).
+    """
+
+    placement_sigma_position: float = 0.005
+    placement_sigma_rotation: float = math.radians(3.0)
+    noise_translation: float = 2e-4
+    noise_rotation: float = math.radians(0.1)
+    sigma_translation: float = 2e-4
+    sigma_rotation: float = math.radians(0.1)
+    arms: tuple[str, ...] = ("a", "b")
+
+    def __post_init__(self) -> None:
+        for name in ("placement_sigma_position", "placement_sigma_rotation",
+                     "noise_translation", "noise_rotation"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"KinematicConfig.{name} must be >= 0, got {value!r}")
+        if not self.arms:
+            raise ValueError("KinematicConfig.arms must name at least one arm")
+
+
+@dataclass(frozen=True, eq=False)
+class KinematicTrial:
+    """The observations of one simulated regrasp sequence and the truth behind them.
+
+    Attributes:
+        observations: One :class:`estimator.GraspObservation` per grasp, in the reference frame.
+        T_ref_object_true: ``(4, 4)``, the object pose during the regrasps (after grasp 1 pushed
+            it flat), metres.
+        T_ref_object_placed: ``(4, 4)``, the true pose before grasp 1.
+        T_ref_object_assumed: ``(4, 4)``, the pose the planner believed.
+        T_ref_grasp_true: ``(N, 4, 4)``, the noise-free conformed jaw poses.
+        T_ref_grasp_commanded: ``(N, 4, 4)``, the jaw poses before conforming.
+    """
+
+    observations: tuple[GraspObservation, ...]
+    T_ref_object_true: np.ndarray
+    T_ref_object_placed: np.ndarray
+    T_ref_object_assumed: np.ndarray
+    T_ref_grasp_true: np.ndarray
+    T_ref_grasp_commanded: np.ndarray
+
+
+def free_part(E: np.ndarray) -> np.ndarray:
+    """The motion a grasp cannot see in a relative jaw pose ``E`` (jaw frame, metres).
+
+    Returns ``(4, 4)``: the twist of ``E``'s rotation about the jaw axis y and its translation in
+    the pad plane (x, z); its logarithm has ``omega_x = omega_z = v_y = 0`` exactly.
+    """
+    R = E[:3, :3]
+    phi = math.atan2(R[0, 2] - R[2, 0], R[0, 0] + R[2, 2])
+    c, s = math.cos(phi), math.sin(phi)
+    F = np.eye(4)
+    F[:3, :3] = [[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]]
+    F[0, 3] = E[0, 3]
+    F[2, 3] = E[2, 3]
+    return F
+
+
+def _tilt_onto(R_cmd: np.ndarray, n_true: np.ndarray) -> np.ndarray:
+    """Smallest rotation of the jaw ``R_cmd`` that puts its y axis on ``n_true``."""
+    y = R_cmd[:, 1]
+    axis = np.cross(y, n_true)
+    s = np.linalg.norm(axis)
+    if s < 1e-15:
+        return R_cmd
+    angle = math.atan2(s, float(y @ n_true))
+    return se3.exp(np.r_[axis / s * angle, 0.0, 0.0, 0.0])[:3, :3] @ R_cmd
+
+
+def simulate_grasps(
+    T_object_grasps: np.ndarray,
+    rng: np.random.Generator,
+    *,
+    T_ref_object_placed: np.ndarray | None = None,
+    T_ref_object_assumed: np.ndarray | None = None,
+    config: KinematicConfig | None = None,
+) -> KinematicTrial:
+    """Simulate one regrasp sequence kinematically and return what the robot would measure.
+
+    Args:
+        T_object_grasps: ``(N, 4, 4) float``, planned jaw poses in the object frame (metres),
+            in execution order.
+        rng: Source of the placement error (when ``T_ref_object_assumed`` is not given) and of
+            the measurement noise.
+        T_ref_object_placed: ``(4, 4)``, true object pose before grasp 1 (default identity).
+        T_ref_object_assumed: ``(4, 4)``, the pose the planner believed; default: the placed pose
+            perturbed by ``exp(xi)``, ``xi`` drawn from the config's placement sigmas.
+        config: Uncertainties; default :class:`KinematicConfig`.
+
+    Returns:
+        The :class:`KinematicTrial`.
+    """
+    cfg = config or KinematicConfig()
+    T_og = np.asarray(T_object_grasps, dtype=float).reshape(-1, 4, 4)
+    T_placed = se3.validate_pose(
+        np.eye(4) if T_ref_object_placed is None else T_ref_object_placed, "T_ref_object_placed"
+    )
+    if T_ref_object_assumed is None:
+        xi = np.r_[
+            rng.normal(scale=cfg.placement_sigma_rotation, size=3),
+            rng.normal(scale=cfg.placement_sigma_position, size=3),
+        ]
+        T_assumed = T_placed @ se3.exp(xi)
+    else:
+        T_assumed = se3.validate_pose(T_ref_object_assumed, "T_ref_object_assumed")
+
+    # Grasp 1: the jaw stays where commanded, the object moves within the pinned coordinates.
+    T_cmd = T_assumed @ T_og[0]
+    F = free_part(se3.inverse(T_cmd) @ T_placed @ T_og[0])
+    T_true = T_cmd @ F @ se3.inverse(T_og[0])
+
+    noise_std = np.array([cfg.noise_rotation, cfg.noise_rotation, cfg.noise_translation])
+    observations: list[GraspObservation] = []
+    truths, commands = [], []
+    for k, T_object_grasp in enumerate(T_og):
+        T_ref_contact = T_true @ T_object_grasp
+        if k == 0:
+            T_real = T_cmd
+        else:
+            prev = observations[-1]
+            T_cmd = prev.T_ref_grasp @ se3.inverse(prev.T_object_grasp) @ T_object_grasp
+            n_true = T_ref_contact[:3, 1]
+            T_real = np.eye(4)
+            T_real[:3, :3] = _tilt_onto(T_cmd[:3, :3], n_true)
+            T_real[:3, 3] = T_cmd[:3, 3] + n_true * (n_true @ (T_ref_contact[:3, 3] - T_cmd[:3, 3]))
+        # Noise enters the pinned tangent coordinates, so that the model's residual at the
+        # truth is exactly the drawn noise; the free coordinates are kept as conformed.
+        xi = se3.log(se3.inverse(T_ref_contact) @ T_real)
+        xi[list(PINNED)] = rng.normal(size=3) * noise_std
+        T_meas = T_ref_contact @ se3.exp(xi)
+        observations.append(
+            GraspObservation(
+                T_object_grasp=T_object_grasp,
+                T_ref_grasp=T_meas,
+                T_ref_grasp_commanded=T_cmd,
+                sigma_translation=cfg.sigma_translation,
+                sigma_rotation=cfg.sigma_rotation,
+                arm=cfg.arms[k % len(cfg.arms)],
+            )
+        )
+        truths.append(T_real)
+        commands.append(T_cmd)
+    return KinematicTrial(
+        observations=tuple(observations),
+        T_ref_object_true=T_true,
+        T_ref_object_placed=T_placed,
+        T_ref_object_assumed=T_assumed,
+        T_ref_grasp_true=np.array(truths),
+        T_ref_grasp_commanded=np.array(commands),
+    )
