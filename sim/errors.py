@@ -1,0 +1,26 @@
+"""Exceptions of the simulation package: one root, one named subclass per kind of failure.
+
+Every exception is a :class:`ValueError` through :class:`SimError`. A failed *episode* (the
+object dropped, a grasp never closed) is not an exception: it is the ``outcome`` of the
+:class:`sim.episode.EpisodeResult`. Exceptions are for bad input and broken models.
+"""
+
+from __future__ import annotations
+
+__all__ = ["AdmittanceParameterError", "SceneError", "SimConfigError", "SimError"]
+
+
+class SimError(ValueError):
+    """Root of every error raised by :mod:`sim`."""
+
+
+class AdmittanceParameterError(SimError):
+    """Admittance inertia, damping or stiffness is malformed (shape, symmetry, definiteness)."""
+
+
+class SceneError(SimError):
+    """A MuJoCo scene cannot be built from the given parts (bad object, missing body)."""
+
+
+class SimConfigError(SimError):
+    """An episode or controller configuration value is out of its valid range."""

@@ -1,0 +1,83 @@
+"""The kinematic conformance model produces what conformed grasps would measure."""
+
+import math
+
+import numpy as np
+import pytest
+from conftest import random_pose
+
+import estimator
+from estimator import se3
+from planning.paper_grasps import paper_grasps
+from sim.kinematic import KinematicConfig, free_part, simulate_grasps
+
+NOISE_FREE = KinematicConfig(noise_translation=0.0, noise_rotation=0.0)
+
+
+def test_free_part_has_no_pinned_components(rng):
+    for _ in range(100):
+        xi = se3.log(free_part(se3.exp(rng.normal(scale=0.3, size=6))))
+        np.testing.assert_allclose(xi[list(estimator.PINNED)], 0.0, atol=1e-15)
+
+
+@pytest.mark.parametrize("obj", ["l_bar", "diamond_l"])
+def test_noise_free_grasps_sit_exactly_on_the_true_object(obj, rng):
+    for _ in range(20):
+        trial = simulate_grasps(paper_grasps(obj), rng, T_ref_object_placed=random_pose(rng),
+                                config=NOISE_FREE)
+        r = [estimator.grasp_residual(trial.T_ref_object_true, o) for o in trial.observations]
+        np.testing.assert_allclose(r, 0.0, atol=1e-9)
+
+
+def test_grasp_one_is_position_controlled_and_the_object_conforms(rng):
+    trial = simulate_grasps(paper_grasps("l_bar"), rng, config=NOISE_FREE)
+    T_cmd = trial.T_ref_object_assumed @ paper_grasps("l_bar")[0]
+    np.testing.assert_allclose(trial.T_ref_grasp_true[0], T_cmd, atol=1e-15)
+    # The object moved only in the pinned coordinates of grasp 1: spin and slide are kept.
+    T_og = paper_grasps("l_bar")[0]
+    before = se3.inverse(T_cmd) @ trial.T_ref_object_placed @ T_og
+    after = se3.inverse(T_cmd) @ trial.T_ref_object_true @ T_og
+    np.testing.assert_allclose(free_part(before), free_part(after), atol=1e-12)
+    assert np.abs(se3.log(after)[list(estimator.PINNED)]).max() < 1e-12
+
+
+def test_admittance_grasps_tilt_onto_the_true_axis_and_slide_along_it(rng):
+    grasps = paper_grasps("diamond_l")
+    trial = simulate_grasps(grasps, rng, config=NOISE_FREE)
+    for k in (1, 2):
+        n_true = (trial.T_ref_object_true @ grasps[k])[:3, 1]
+        real, cmd = trial.T_ref_grasp_true[k], trial.T_ref_grasp_commanded[k]
+        np.testing.assert_allclose(real[:3, 1], n_true, atol=1e-12)
+        dp = real[:3, 3] - cmd[:3, 3]
+        np.testing.assert_allclose(np.cross(dp, n_true), 0.0, atol=1e-15)
+        # The tilt is the smallest one: no spin about the jaw axis.
+        spin = se3.log(se3.inverse(cmd) @ real)[:3] @ np.array([0.0, 1.0, 0.0])
+        assert abs(spin) < 1e-3 * np.linalg.norm(se3.log(se3.inverse(cmd) @ real)[:3]) + 1e-12
+
+
+def test_measurement_noise_is_the_residual_at_the_truth(rng):
+    cfg = KinematicConfig(noise_translation=2e-4, noise_rotation=math.radians(0.1))
+    r = []
+    for _ in range(2000):
+        trial = simulate_grasps(paper_grasps("l_bar"), rng, config=cfg)
+        r.extend(estimator.grasp_residual(trial.T_ref_object_true, o) for o in trial.observations)
+    r = np.array(r)
+    np.testing.assert_allclose(r.mean(axis=0), 0.0, atol=0.05)
+    np.testing.assert_allclose(r.std(axis=0), 1.0, atol=0.03)
+
+
+def test_same_seed_same_trial():
+    a = simulate_grasps(paper_grasps("l_bar"), np.random.default_rng(7))
+    b = simulate_grasps(paper_grasps("l_bar"), np.random.default_rng(7))
+    for oa, ob in zip(a.observations, b.observations, strict=True):
+        np.testing.assert_array_equal(oa.T_ref_grasp, ob.T_ref_grasp)
+
+
+def test_arms_alternate():
+    trial = simulate_grasps(paper_grasps("l_bar"), np.random.default_rng(0))
+    assert [o.arm for o in trial.observations] == ["a", "b", "a"]
+
+
+def test_config_rejects_negative_noise():
+    with pytest.raises(ValueError, match="noise_rotation must be >= 0, got -1"):
+        KinematicConfig(noise_rotation=-1)

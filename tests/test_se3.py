@@ -1,0 +1,78 @@
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from estimator import InvalidPoseError, se3
+
+# Rotation angles below pi, so that log is single-valued.
+tangents = arrays(
+    np.float64,
+    6,
+    elements=st.floats(-1.5, 1.5, allow_nan=False, allow_infinity=False),
+)
+
+
+@settings(max_examples=200, deadline=None)
+@given(tangents)
+def test_log_inverts_exp(xi):
+    np.testing.assert_allclose(se3.log(se3.exp(xi)), xi, atol=1e-12)
+
+
+@settings(max_examples=200, deadline=None)
+@given(tangents)
+def test_exp_is_a_valid_pose_and_inverse_cancels(xi):
+    T = se3.validate_pose(se3.exp(xi))
+    np.testing.assert_allclose(T @ se3.inverse(T), np.eye(4), atol=1e-14)
+    np.testing.assert_allclose(se3.inverse(T), np.linalg.inv(T), atol=1e-12)
+
+
+@settings(max_examples=100, deadline=None)
+@given(tangents, tangents)
+def test_adjoint_moves_a_perturbation_across(xi, d):
+    T = se3.exp(xi)
+    np.testing.assert_allclose(T @ se3.exp(d), se3.exp(se3.adjoint(T) @ d) @ T, atol=1e-12)
+
+
+@settings(max_examples=100, deadline=None)
+@given(tangents, arrays(np.float64, 6, elements=st.floats(-1e-6, 1e-6)))
+def test_log_derivative_is_the_inverse_right_jacobian(xi, d):
+    lhs = se3.log(se3.exp(xi) @ se3.exp(d))
+    np.testing.assert_allclose(lhs, xi + se3.log_derivative(xi) @ d, atol=1e-11)
+
+
+def test_exp_of_a_pure_rotation_matches_rodrigues():
+    T = se3.exp([0.0, 0.0, math.pi / 2, 0.0, 0.0, 0.0])
+    np.testing.assert_allclose(T[:3, :3], [[0, -1, 0], [1, 0, 0], [0, 0, 1]], atol=1e-15)
+
+
+@pytest.mark.parametrize(
+    ("bad", "match"),
+    [
+        (np.eye(3), r"shape \(4, 4\), got \(3, 3\)"),
+        (np.full((4, 4), np.nan), "non-finite"),
+        (np.diag([1.0, 1.0, 1.0 + 1e-3, 1.0]), "not orthonormal"),
+        (np.diag([1.0, 1.0, -1.0, 1.0]), "reflection"),
+        (np.array([[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 1, 1]], float), "last row"),
+        ("not a pose", "not a numeric array"),
+    ],
+)
+def test_validate_pose_names_the_problem(bad, match):
+    with pytest.raises(InvalidPoseError, match=match):
+        se3.validate_pose(bad, "T_ref_grasp[1]")
+
+
+def test_validate_pose_puts_the_name_and_value_in_the_message():
+    T = np.eye(4)
+    T[0, 3] = np.inf
+    with pytest.raises(InvalidPoseError, match=r"T_ref_grasp\[1\].*\[\[0, 3\]\]"):
+        se3.validate_pose(T, "T_ref_grasp[1]")
+
+
+def test_validate_pose_accepts_tolerance_level_noise():
+    T = np.eye(4)
+    T[0, 1] = 1e-8
+    se3.validate_pose(T)
