@@ -13,6 +13,7 @@ for any non-parallel triplet or more).
 
 from estimator import se3
 from estimator.api import METHODS, estimate
+from estimator.chaining import MeasuredGrasp, chain_handovers
 from estimator.closed_form import estimate_exact, estimate_paper
 from estimator.errors import (
     DegenerateGraspsError,
@@ -22,6 +23,7 @@ from estimator.errors import (
     UnknownMethodError,
 )
 from estimator.geometry import check_spanning
+from estimator.logfile import LogFormatError, RegraspLog, dump_log, dumps_log, load_log, loads_log
 from estimator.measurement import PINNED, commanded_poses, grasp_error, grasp_residual
 from estimator.types import GraspObservation, PoseEstimate
 
@@ -33,14 +35,22 @@ __all__ = [
     "GraspObservation",
     "InvalidObservationError",
     "InvalidPoseError",
+    "LogFormatError",
+    "MeasuredGrasp",
     "PoseEstimate",
+    "RegraspLog",
     "UnknownMethodError",
+    "chain_handovers",
     "check_spanning",
     "commanded_poses",
+    "dump_log",
+    "dumps_log",
     "estimate",
     "estimate_exact",
     "estimate_paper",
     "grasp_error",
     "grasp_residual",
+    "load_log",
+    "loads_log",
     "se3",
 ]
