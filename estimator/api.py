@@ -5,9 +5,11 @@ from __future__ import annotations
 from collections.abc import Callable, Iterable
 from typing import Any
 
+from estimator.casadi_backend import estimate_casadi
 from estimator.closed_form import estimate_exact, estimate_paper
 from estimator.errors import UnknownMethodError
 from estimator.geometry import check_observations
+from estimator.gtsam_backend import estimate_gtsam
 from estimator.types import GraspObservation, PoseEstimate
 
 __all__ = ["METHODS", "estimate"]
@@ -16,6 +18,8 @@ __all__ = ["METHODS", "estimate"]
 METHODS: dict[str, Callable[..., PoseEstimate]] = {
     "paper": estimate_paper,
     "exact": estimate_exact,
+    "gtsam": estimate_gtsam,
+    "casadi": estimate_casadi,
 }
 
 
@@ -27,7 +31,12 @@ def estimate(
     Args:
         observations: The grasps, in execution order, all in one reference frame.
         method: One of :data:`METHODS` — ``"paper"`` (the paper's eqs. 3–17, three grasps),
-            ``"exact"`` (Kabsch on jaw axes + linear offsets, any spanning set).
+            ``"exact"`` (Kabsch on jaw axes + linear offsets, any spanning set),
+            ``"gtsam"`` (maximum likelihood on a GTSAM factor graph: marginal covariance,
+            optional prior, robust kernels ``"huber"``/``"cauchy"``/``"tukey"``/``"gnc"``),
+            ``"casadi"`` (the same maximum likelihood by tangent-space Levenberg–Marquardt on
+            CasADi functions). Both optimised methods put a
+            :class:`estimator.Diagnostics` in ``info["diagnostics"]``.
         **options: Passed to the method (see each method's docstring).
 
     Returns:
@@ -36,7 +45,8 @@ def estimate(
     Raises:
         UnknownMethodError: If ``method`` is not a known name.
         InvalidObservationError: If an item is not a :class:`GraspObservation`.
-        DegenerateGraspsError: If the grasps cannot pin the pose.
+        DegenerateGraspsError: If the grasps cannot pin the pose (:class:`UnobservableError`
+            from the optimised methods, naming the unobservable directions).
     """
     if method not in METHODS:
         raise UnknownMethodError(

@@ -3,11 +3,15 @@
 from __future__ import annotations
 
 __all__ = [
+    "ConvergenceError",
     "DegenerateGraspsError",
     "EstimatorError",
     "InvalidObservationError",
     "InvalidPoseError",
+    "InvalidPriorError",
     "UnknownMethodError",
+    "UnknownRobustKernelError",
+    "UnobservableError",
 ]
 
 
@@ -23,9 +27,33 @@ class InvalidObservationError(EstimatorError):
     """A grasp observation is malformed (bad sigma, bad pose, wrong type)."""
 
 
+class InvalidPriorError(EstimatorError):
+    """A pose prior is malformed: not a pair, or a covariance that is not symmetric PD (6, 6)."""
+
+
 class DegenerateGraspsError(EstimatorError):
     """The grasps cannot pin the pose: too few, parallel jaw axes, or axes that do not span 3-D."""
 
 
+class UnobservableError(DegenerateGraspsError):
+    """The whitened measurement Jacobian is rank deficient: some pose directions are unobservable.
+
+    The message names them in words; ``directions`` holds them as ``(6, k)`` body twists
+    ``[omega, v]`` (object frame), one column per direction.
+    """
+
+    def __init__(self, message: str, directions: object = None) -> None:
+        super().__init__(message)
+        self.directions = directions
+
+
 class UnknownMethodError(EstimatorError):
     """``estimate(method=...)`` was given a name it does not know."""
+
+
+class UnknownRobustKernelError(EstimatorError):
+    """``robust=...`` was given a kernel name that is not known."""
+
+
+class ConvergenceError(EstimatorError):
+    """An iterative estimator stopped at its iteration limit without meeting its tolerances."""

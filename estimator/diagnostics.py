@@ -1,0 +1,390 @@
+"""How much an estimate can be trusted: observability of the pose and a slip test per grasp.
+
+Everything here works on the linearised, whitened problem at an estimate: the stacked
+``(3N, 6)`` Jacobian ``J`` of :func:`estimator.grasp_residual` (body perturbation
+``[omega, v]``, object frame) and the residuals ``r`` (dimensionless).
+
+Observability is a property of the planned grasps: it is judged on the Jacobian at zero
+residual, ``J_k = -W_k P Ad(inv(T_object_grasp_k))`` (``P`` the pinned rows, ``W_k`` the
+whitening), whose singular values (a prior adds its whitener) are reported. The Jacobian at an
+estimate differs by terms of the size of the residual rotations (1e-3), which would hide a
+structural degeneracy behind a small but nonzero singular value. A singular value below
+``rank_tol`` times the largest marks an unobservable direction; its right singular vector is a
+body twist, described in words ("translation along object z", "rotation about object x
+through [0, -70, 12.5] mm").
+
+Slip test. At a least-squares optimum the residuals are ``r = (I - H) n`` with the hat matrix
+``H = J (J^T J)^-1 J^T`` (``J`` at the estimate), so a grasp's own residual has fewer than 3
+degrees of freedom (with 3 grasps the offsets along the jaw axes have none: 3 offsets fix the
+3 position unknowns). The per-grasp statistic used here is the leave-one-out innovation
+chi-square
+
+    T_k = r_k^T (I - H_kk)^+ r_k,    dof_k = rank(I - H_kk),
+
+which equals the chi-square of grasp ``k``'s residual predicted by the fit to the other grasps,
+in its own (known) covariance: ``chi2(dof_k)`` under the model, whatever ``N``. It has no dof
+(cannot test) in the directions the other grasps cannot predict. Grasps are flagged by iterative
+data snooping (Baarda): the grasp with the smallest p-value is flagged if it is below the
+Šidák level ``1 - confidence^(1/m)`` (``m`` testable grasps, so that a consistent set is
+flagged with probability ``1 - confidence``), removed (the fit is updated linearly) while the
+rest stays observable, and the test repeats. A slip is attributed reliably only if at least
+three grasps see it: with the paper's three orthogonal grasps each rotation is seen by two, so
+a tilt slip fails the global test but is blamed on either of the two with equal odds. The
+global test is the total chi-square with ``3N - 6`` dof (``3N`` with a prior).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import special
+
+from estimator import se3
+from estimator.errors import UnobservableError
+from estimator.measurement import PINNED, grasp_residual
+from estimator.problem import PosePrior
+from estimator.types import GraspObservation
+
+__all__ = [
+    "DEFAULT_CONFIDENCE",
+    "RANK_TOL",
+    "Diagnostics",
+    "describe_twist",
+    "diagnose",
+    "information_jacobian",
+    "require_observable",
+    "stacked_jacobian",
+]
+
+#: Default confidence of the per-grasp slip test and of the global test.
+DEFAULT_CONFIDENCE = 0.99
+#: Relative singular value of the whitened Jacobian below which a direction is unobservable.
+RANK_TOL = 1e-9
+#: Eigenvalue of ``I - H_kk`` below which a residual direction of a grasp has no redundancy.
+_REDUNDANCY_TOL = 1e-6
+_AXES = ("x", "y", "z")
+
+
+def _frozen(A: object, dtype: type = float) -> np.ndarray:
+    A = np.array(A, dtype=dtype)
+    A.setflags(write=False)
+    return A
+
+
+@dataclass(frozen=True, eq=False)
+class Diagnostics:
+    """Observability, consistency and solver figures of one estimate.
+
+    Attributes:
+        singular_values: ``(6,) float``, descending, of the whitened Jacobian at zero residual
+            (with the prior's rows), see :func:`information_jacobian`.
+        condition_number: Largest over smallest singular value (``inf`` if rank deficient).
+        rank: Numerical rank of the whitened Jacobian.
+        null_space: ``(6, 6 - rank) float``, unobservable body twists ``[omega, v]``.
+        unobservable: The unobservable directions in words, one per column of ``null_space``.
+        chi2: ``(N,) float``, per-grasp squared whitened residual (raw, not a test statistic).
+        loo_chi2: ``(N,) float``, leave-one-out innovation chi-square of each grasp.
+        loo_dof: ``(N,) int``, its degrees of freedom (0: the grasp cannot be tested).
+        p_values: ``(N,) float``, ``P(chi2(loo_dof) > loo_chi2)`` (1 where ``loo_dof == 0``).
+        redundancy: ``(N, 3) float``, diagonal of ``I - H``: how much of each residual component
+            ``[omega_x, omega_z, v_y]`` the other grasps check (0: none, 1: fully).
+        flagged: Indices of grasps flagged as slipped by data snooping, in the order found.
+        confidence: Confidence of the tests.
+        total_chi2: Sum of squared whitened residuals (grasps and prior).
+        total_dof: Its degrees of freedom, ``3N - 6`` (``3N`` with a prior).
+        total_p_value: ``P(chi2(total_dof) > total_chi2)``.
+        iterations: Solver iterations, or ``None`` for a standalone diagnosis.
+        final_cost: The solver's final objective (robust if a kernel was used; else
+            ``total_chi2 / 2``).
+        solve_time: Wall time of the solve in seconds, or ``None``.
+    """
+
+    singular_values: np.ndarray
+    condition_number: float
+    rank: int
+    null_space: np.ndarray
+    unobservable: tuple[str, ...]
+    chi2: np.ndarray
+    loo_chi2: np.ndarray
+    loo_dof: np.ndarray
+    p_values: np.ndarray
+    redundancy: np.ndarray
+    flagged: tuple[int, ...]
+    confidence: float
+    total_chi2: float
+    total_dof: int
+    total_p_value: float
+    iterations: int | None
+    final_cost: float
+    solve_time: float | None
+
+    @property
+    def observable(self) -> bool:
+        """Whether all six pose coordinates are observable."""
+        return self.rank == 6
+
+    @property
+    def consistent(self) -> bool:
+        """Whether the global chi-square test passes at ``confidence``."""
+        return self.total_p_value >= 1.0 - self.confidence
+
+
+def information_jacobian(
+    observations: Sequence[GraspObservation], prior: PosePrior | None = None
+) -> np.ndarray:
+    """Whitened ``(3N [+6], 6)`` Jacobian at zero residual: it depends on the planned grasps only.
+
+    ``J^T J`` is the Fisher information of the body perturbation ``[omega, v]`` of the pose.
+    """
+    rows = []
+    for o in observations:
+        Ad = se3.adjoint(se3.inverse(o.T_object_grasp))
+        rows.append(-o.sqrt_information[:, None] * Ad[list(PINNED)])
+    if prior is not None:
+        rows.append(prior.whitener)
+    return np.vstack(rows)
+
+
+def stacked_jacobian(
+    T_ref_object: np.ndarray,
+    observations: Sequence[GraspObservation],
+    prior: PosePrior | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Whitened residuals and Jacobian of all grasps (then the prior) at ``T_ref_object``.
+
+    Returns:
+        ``(3N [+6],) float`` residuals and their ``(3N [+6], 6)`` Jacobian with respect to the
+        body perturbation ``T_ref_object @ exp(xi)``, ``xi = [omega, v]``.
+    """
+    rs, Js = [], []
+    for o in observations:
+        r, J = grasp_residual(T_ref_object, o, jacobian=True)
+        rs.append(r)
+        Js.append(J)
+    if prior is not None:
+        r, J = prior.residual(T_ref_object)
+        rs.append(r)
+        Js.append(J)
+    return np.concatenate(rs), np.vstack(Js)
+
+
+def _axis_words(u: np.ndarray) -> str:
+    u = u / np.linalg.norm(u)
+    k = int(np.argmax(np.abs(u)))
+    if abs(u[k]) > 0.999:
+        return f"object {_AXES[k]}"
+    u = u * np.sign(u[k])
+    order = np.argsort(-np.abs(u))
+    terms = [f"{u[i]:+.3f} object {_AXES[i]}" for i in order if abs(u[i]) >= 0.01]
+    return "(" + " ".join(terms).lstrip("+") + ")"
+
+
+def describe_twist(xi: np.ndarray) -> str:
+    """A body twist ``[omega, v]`` (object frame) in words.
+
+    A pure translation reads "translation along object z"; a twist with rotation reads
+    "rotation about object x through [x, y, z] mm", the axis of the screw, with its pitch when
+    the motion also slides along the axis. Axes that are not an object axis are given by their
+    dominant components, e.g. "(0.707 object x +0.707 object y)".
+    """
+    xi = np.asarray(xi, dtype=float)
+    w, v = xi[:3], xi[3:]
+    nw = float(np.linalg.norm(w))
+    if nw <= 1e-6 * float(np.linalg.norm(xi)):
+        return f"translation along {_axis_words(v)}"
+    text = f"rotation about {_axis_words(w)}"
+    # Points p with velocity w x p + v parallel to w: q = w x v / |w|^2, pitch (w . v)/|w|^2.
+    q = np.cross(w, v) / nw**2
+    pitch = float(w @ v) / nw**2
+    if np.linalg.norm(q) > 1e-6:
+        text += " through [" + ", ".join(f"{c * 1e3:.4g}" for c in q) + "] mm"
+    if abs(pitch) > 1e-9:
+        text += f" with {pitch * 1e3:.4g} mm/rad translation along it"
+    return text
+
+
+def _readable_null_space(N: np.ndarray) -> np.ndarray:
+    """Rotate an orthonormal null-space basis so that it reads best.
+
+    Pure translations separate out and, among them, object axes come first (any basis of the
+    space is as correct).
+    """
+    if N.shape[1] == 0:
+        return N
+    _, s, Vt = np.linalg.svd(N[:3], full_matrices=True)
+    N = N @ Vt.T
+    n_rot = int(np.sum(s > 1e-6))
+    trans = N[:, n_rot:]
+    if trans.shape[1] > 0:
+        V = trans[3:]
+        P = V @ V.T
+        picked: list[np.ndarray] = []
+        for i in np.argsort(-np.diag(P)):
+            u = P[:, i].copy()
+            for b in picked:
+                u -= (b @ u) * b
+            if np.linalg.norm(u) > 1e-6 and len(picked) < V.shape[1]:
+                picked.append(u / np.linalg.norm(u))
+        trans = np.vstack([np.zeros((3, len(picked))), np.array(picked).T])
+    return np.hstack([N[:, :n_rot], trans])
+
+
+def _observability(J: np.ndarray, rank_tol: float) -> tuple[np.ndarray, int, np.ndarray]:
+    _, s, Vt = np.linalg.svd(J, full_matrices=True)
+    s6 = np.zeros(6)
+    s6[: len(s)] = s
+    rank = int(np.sum(s6 > rank_tol * s6[0])) if s6[0] > 0 else 0
+    return s6, rank, _readable_null_space(Vt[rank:].T)
+
+
+def require_observable(
+    observations: Sequence[GraspObservation],
+    prior: PosePrior | None = None,
+    *,
+    rank_tol: float = RANK_TOL,
+) -> None:
+    """Raise unless the grasps (and prior) make all six pose coordinates observable.
+
+    Raises:
+        UnobservableError: Naming each unobservable direction in words; ``.directions`` holds
+            them as ``(6, k)`` body twists.
+    """
+    s, rank, N = _observability(information_jacobian(observations, prior), rank_tol)
+    if rank < 6:
+        words = "; ".join(describe_twist(N[:, i]) for i in range(N.shape[1]))
+        raise UnobservableError(
+            f"the {len(observations)} grasps do not pin the pose: {6 - rank} unobservable "
+            f"direction(s): {words} (singular values {np.array2string(s, precision=3)}); "
+            "add a grasp whose jaw axis breaks the degeneracy, or give a prior",
+            directions=N,
+        )
+
+
+def _loo(r: np.ndarray, J: np.ndarray, A_prior: np.ndarray, active: np.ndarray) -> tuple:
+    """Leave-one-out statistics of the active grasps of a linearised fit."""
+    n = len(active)
+    P = np.linalg.inv(J[np.repeat(active, 3)].T @ J[np.repeat(active, 3)] + A_prior)
+    T = np.zeros(n)
+    dof = np.zeros(n, dtype=int)
+    red = np.zeros((n, 3))
+    for k in np.flatnonzero(active):
+        Jk = J[3 * k : 3 * k + 3]
+        S = np.eye(3) - Jk @ P @ Jk.T
+        lam, U = np.linalg.eigh(0.5 * (S + S.T))
+        keep = lam > _REDUNDANCY_TOL
+        z = U[:, keep].T @ r[3 * k : 3 * k + 3]
+        T[k] = float(np.sum(z**2 / lam[keep]))
+        dof[k] = int(np.sum(keep))
+        red[k] = np.clip(np.diag(S), 0.0, 1.0)
+    p = np.ones(n)
+    testable = active & (dof > 0)
+    p[testable] = special.chdtrc(dof[testable], T[testable])
+    return T, dof, p, red
+
+
+def _snoop(
+    r: np.ndarray, J: np.ndarray, J0: np.ndarray, A_prior: np.ndarray, g_prior: np.ndarray,
+    confidence: float, rank_tol: float,
+) -> tuple[int, ...]:
+    """Iterative data snooping on the linearised fit; returns the flagged grasps in order."""
+    n = len(r) // 3
+    active = np.ones(n, dtype=bool)
+    flagged: list[int] = []
+    r = r.copy()
+    while True:
+        _, dof, p, _ = _loo(r, J, A_prior, active)
+        testable = int(np.sum(active & (dof > 0)))
+        p = np.where(active, p, 1.0)
+        k = int(np.argmin(p))
+        if testable == 0 or p[k] >= 1.0 - confidence ** (1.0 / testable):
+            break
+        flagged.append(k)
+        active[k] = False
+        rows = np.repeat(active, 3)
+        # Observability of the rest is structural: judge it at zero residual (module docstring).
+        rows0 = np.concatenate([rows, np.ones(len(J0) - len(rows), dtype=bool)])
+        if _observability(J0[rows0], rank_tol)[1] < 6:
+            break
+        A = J[rows].T @ J[rows] + A_prior
+        # Gauss-Newton step of the reduced fit from the full optimum (the problem is linear here).
+        delta = -np.linalg.solve(A, J[rows].T @ r[rows] + g_prior)
+        r = r + J @ delta
+        g_prior = g_prior + A_prior @ delta
+    return tuple(flagged)
+
+
+def diagnose(
+    T_ref_object: np.ndarray,
+    observations: Sequence[GraspObservation],
+    *,
+    prior: PosePrior | None = None,
+    confidence: float = DEFAULT_CONFIDENCE,
+    rank_tol: float = RANK_TOL,
+    iterations: int | None = None,
+    final_cost: float | None = None,
+    solve_time: float | None = None,
+) -> Diagnostics:
+    """Diagnose an estimate of the object pose from its grasps (any method, or none).
+
+    The slip tests assume ``T_ref_object`` is the least-squares optimum of the grasps (and
+    prior); at another pose (e.g. a closed form) they are approximate.
+
+    Args:
+        T_ref_object: ``(4, 4) float``, estimated object pose in the reference frame, metres.
+        observations: The grasps.
+        prior: A prior that took part in the estimate, if any.
+        confidence: Confidence of the slip and global tests, in ``(0, 1)``.
+        rank_tol: Relative singular value below which a direction is unobservable.
+        iterations: Solver iterations to record.
+        final_cost: Solver objective to record (default: half the total chi-square).
+        solve_time: Solve wall time in seconds to record.
+
+    Returns:
+        The :class:`Diagnostics`.
+
+    Raises:
+        ValueError: If ``confidence`` is not in ``(0, 1)``.
+    """
+    if not 0.0 < confidence < 1.0:
+        raise ValueError(f"confidence must be in (0, 1), got {confidence!r}")
+    n = len(observations)
+    r_all, J_all = stacked_jacobian(T_ref_object, observations, prior)
+    J0 = information_jacobian(observations, prior)
+    s, rank, N = _observability(J0, rank_tol)
+    r, J = r_all[: 3 * n], J_all[: 3 * n]
+    A_prior = np.zeros((6, 6))
+    g_prior = np.zeros(6)
+    if prior is not None:
+        A_prior = J_all[3 * n :].T @ J_all[3 * n :]
+        g_prior = J_all[3 * n :].T @ r_all[3 * n :]
+    total = float(r_all @ r_all)
+    total_dof = len(r_all) - 6
+    chi2 = np.sum(r.reshape(n, 3) ** 2, axis=1)
+    if rank == 6:
+        T, dof, p, red = _loo(r, J, A_prior, np.ones(n, dtype=bool))
+        flagged = _snoop(r, J, J0, A_prior, g_prior, confidence, rank_tol)
+    else:
+        T, dof, p, red = np.zeros(n), np.zeros(n, dtype=int), np.ones(n), np.zeros((n, 3))
+        flagged = ()
+    return Diagnostics(
+        singular_values=_frozen(s),
+        condition_number=float(s[0] / s[5]) if rank == 6 else float("inf"),
+        rank=rank,
+        null_space=_frozen(N),
+        unobservable=tuple(describe_twist(N[:, i]) for i in range(N.shape[1])),
+        chi2=_frozen(chi2),
+        loo_chi2=_frozen(T),
+        loo_dof=_frozen(dof, int),
+        p_values=_frozen(p),
+        redundancy=_frozen(red),
+        flagged=flagged,
+        confidence=float(confidence),
+        total_chi2=total,
+        total_dof=total_dof,
+        total_p_value=float(special.chdtrc(total_dof, total)) if total_dof > 0 else 1.0,
+        iterations=iterations,
+        final_cost=0.5 * total if final_cost is None else float(final_cost),
+        solve_time=solve_time,
+    )

@@ -1,0 +1,145 @@
+"""Inputs of the optimised estimators, validated once for every back end: prior and start pose."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from estimator import se3
+from estimator.closed_form import estimate_exact
+from estimator.errors import DegenerateGraspsError, InvalidPriorError
+from estimator.types import GraspObservation
+
+__all__ = ["PosePrior", "initial_pose", "parse_prior", "require_grasp_count"]
+
+
+def _frozen(A: np.ndarray) -> np.ndarray:
+    A = np.array(A, dtype=float)
+    A.setflags(write=False)
+    return A
+
+
+@dataclass(frozen=True, eq=False)
+class PosePrior:
+    """A Gaussian prior on the object pose, in GTSAM's ``PriorFactorPose3`` convention.
+
+    The prior residual is ``log(inv(T_ref_object_prior) @ T_ref_object)``, a body tangent
+    ``[omega, v]`` (rad, m) at the prior mean, with covariance ``covariance``.
+
+    Attributes:
+        T_ref_object: ``(4, 4) float``, prior mean of the object pose in the reference frame, m.
+        covariance: ``(6, 6) float``, symmetric positive definite, body ``[omega, v]`` (rad, m).
+        whitener: ``(6, 6) float``, derived: ``W`` with ``W @ covariance @ W.T = I``.
+
+    Raises:
+        InvalidPoseError: If the mean is not a rigid transform.
+        InvalidPriorError: If the covariance is not a finite symmetric positive-definite (6, 6).
+    """
+
+    T_ref_object: np.ndarray
+    covariance: np.ndarray
+    whitener: np.ndarray = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        T = se3.validate_pose(self.T_ref_object, "prior T_ref_object")
+        try:
+            C = np.array(self.covariance, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise InvalidPriorError(
+                f"prior covariance is not numeric: {self.covariance!r}"
+            ) from exc
+        if C.shape != (6, 6) or not np.all(np.isfinite(C)):
+            raise InvalidPriorError(
+                f"prior covariance must be a finite (6, 6) array, got shape {C.shape}: "
+                f"{C.tolist()}"
+            )
+        if np.max(np.abs(C - C.T)) > 1e-9 * max(1.0, float(np.max(np.abs(C)))):
+            raise InvalidPriorError(f"prior covariance is not symmetric: {C.tolist()}")
+        try:
+            L = np.linalg.cholesky(0.5 * (C + C.T))
+        except np.linalg.LinAlgError as exc:
+            raise InvalidPriorError(
+                f"prior covariance is not positive definite (eigenvalues "
+                f"{np.linalg.eigvalsh(0.5 * (C + C.T)).tolist()})"
+            ) from exc
+        object.__setattr__(self, "T_ref_object", _frozen(T))
+        object.__setattr__(self, "covariance", _frozen(0.5 * (C + C.T)))
+        # W = inv(L): W C W^T = I, so W @ log(...) is the whitened prior residual.
+        object.__setattr__(self, "whitener", _frozen(np.linalg.inv(L)))
+
+    def residual(self, T_ref_object: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Whitened ``(6,)`` prior residual at ``T_ref_object`` and its ``(6, 6)`` Jacobian.
+
+        The Jacobian is with respect to the body perturbation ``T_ref_object @ exp(xi)``.
+        """
+        e = se3.log(se3.inverse(self.T_ref_object) @ T_ref_object)
+        return self.whitener @ e, self.whitener @ se3.log_derivative(e)
+
+
+def parse_prior(prior: object) -> PosePrior | None:
+    """Turn ``None``, a :class:`PosePrior` or a ``(T_ref_object, covariance)`` pair into a prior.
+
+    Raises:
+        InvalidPriorError: If ``prior`` is none of these, or its covariance is malformed.
+        InvalidPoseError: If the prior mean is not a rigid transform.
+    """
+    if prior is None or isinstance(prior, PosePrior):
+        return prior
+    if not isinstance(prior, tuple | list) or len(prior) != 2:
+        raise InvalidPriorError(
+            f"prior must be a PosePrior or a (T_ref_object, covariance) pair, got {prior!r}"
+        )
+    return PosePrior(prior[0], prior[1])
+
+
+def require_grasp_count(observations: Sequence[GraspObservation], prior: PosePrior | None) -> None:
+    """Raise unless there are 3+ grasps, or at least one grasp and a prior.
+
+    Raises:
+        DegenerateGraspsError: Too few grasps for the pose to be observable.
+    """
+    n = len(observations)
+    if prior is None and n < 3:
+        raise DegenerateGraspsError(
+            f"{n} grasp(s) given: at least 3 with non-parallel jaw axes are needed to pin all "
+            "six pose coordinates (each grasp pins 3), or give a prior"
+        )
+    if n < 1:
+        raise DegenerateGraspsError("no grasps given")
+
+
+def initial_pose(
+    observations: Sequence[GraspObservation],
+    initial: object = None,
+    prior: PosePrior | None = None,
+) -> np.ndarray:
+    """The pose an optimiser starts from.
+
+    An explicit ``initial`` wins. Otherwise the exact closed form
+    (:func:`estimator.estimate_exact`) when the jaw axes span 3-D; else the prior mean; else the
+    pose that makes grasp 0 exact, ``T_ref_grasp[0] @ inv(T_object_grasp[0])`` (the observability
+    check then names what cannot be estimated).
+
+    Args:
+        observations: The grasps.
+        initial: ``(4, 4)`` start pose in the reference frame, metres, or ``None``.
+        prior: The prior, if any.
+
+    Returns:
+        ``(4, 4) float`` start pose.
+
+    Raises:
+        InvalidPoseError: If ``initial`` is given and is not a rigid transform.
+    """
+    if initial is not None:
+        return se3.validate_pose(initial, "initial")
+    try:
+        return np.array(estimate_exact(observations).T_ref_object)
+    except DegenerateGraspsError:
+        pass
+    if prior is not None:
+        return np.array(prior.T_ref_object)
+    o = observations[0]
+    return o.T_ref_grasp @ se3.inverse(o.T_object_grasp)
