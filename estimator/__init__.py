@@ -4,53 +4,102 @@ Feed it the jaw poses your robot measured (:class:`GraspObservation`, one per gr
 reference frame) and get a :class:`PoseEstimate` back::
 
     import estimator
-    est = estimator.estimate(observations, method="exact")
-    est.T_ref_object      # (4, 4) pose of the object in the reference frame
+    est = estimator.estimate(observations, method="gtsam")
+    est.T_ref_object                  # (4, 4) pose of the object in the reference frame
+    est.covariance                    # (6, 6) body [omega, v] covariance
+    est.info["diagnostics"].flagged   # grasps that look slipped
 
-Methods: ``"paper"`` (the paper's closed form, eqs. 3–17) and ``"exact"`` (an exact closed form
-for any non-parallel triplet or more).
+Methods: ``"paper"`` (the paper's closed form, eqs. 3–17), ``"exact"`` (an exact closed form
+for any non-parallel triplet or more), ``"gtsam"`` (factor graph, maximum likelihood, prior and
+robust kernels) and ``"casadi"`` (the same maximum likelihood in CasADi).
 """
 
 from estimator import se3
 from estimator.api import METHODS, estimate
+from estimator.calibration import (
+    CalibrationError,
+    CalibrationResult,
+    UnobservableBiasError,
+    apply_arm_bias,
+    calibrate_arm_bias,
+    correct_arm_bias,
+)
+from estimator.casadi_backend import estimate_casadi
 from estimator.chaining import MeasuredGrasp, chain_handovers
 from estimator.closed_form import estimate_exact, estimate_paper
+from estimator.diagnostics import Diagnostics, describe_twist, diagnose
 from estimator.errors import (
+    ConvergenceError,
     DegenerateGraspsError,
     EstimatorError,
     InvalidObservationError,
     InvalidPoseError,
+    InvalidPriorError,
     UnknownMethodError,
+    UnknownRobustKernelError,
+    UnobservableError,
 )
 from estimator.geometry import check_spanning
+from estimator.gtsam_backend import estimate_gtsam
+from estimator.information import (
+    InvalidCriterionError,
+    criterion_score,
+    information_matrix,
+    rank_candidates,
+    triplet_information,
+)
 from estimator.logfile import LogFormatError, RegraspLog, dump_log, dumps_log, load_log, loads_log
 from estimator.measurement import PINNED, commanded_poses, grasp_error, grasp_residual
+from estimator.problem import PosePrior
+from estimator.robust import ROBUST_KERNELS
 from estimator.types import GraspObservation, PoseEstimate
 
 __all__ = [
     "METHODS",
     "PINNED",
+    "ROBUST_KERNELS",
+    "CalibrationError",
+    "CalibrationResult",
+    "ConvergenceError",
     "DegenerateGraspsError",
+    "Diagnostics",
     "EstimatorError",
     "GraspObservation",
+    "InvalidCriterionError",
     "InvalidObservationError",
     "InvalidPoseError",
+    "InvalidPriorError",
     "LogFormatError",
     "MeasuredGrasp",
     "PoseEstimate",
+    "PosePrior",
     "RegraspLog",
     "UnknownMethodError",
+    "UnknownRobustKernelError",
+    "UnobservableBiasError",
+    "UnobservableError",
+    "apply_arm_bias",
+    "calibrate_arm_bias",
     "chain_handovers",
     "check_spanning",
     "commanded_poses",
+    "correct_arm_bias",
+    "criterion_score",
+    "describe_twist",
+    "diagnose",
     "dump_log",
     "dumps_log",
     "estimate",
+    "estimate_casadi",
     "estimate_exact",
+    "estimate_gtsam",
     "estimate_paper",
     "grasp_error",
     "grasp_residual",
+    "information_matrix",
     "load_log",
     "loads_log",
+    "rank_candidates",
     "se3",
+    "triplet_information",
 ]
