@@ -18,7 +18,7 @@ class Grasp:
             the jaw opening axis, column 3 (z) the approach direction.
         width: Distance between the two contact faces along the jaw axis, m.
         contact_area: Area of the pad footprint that lies on the faces, m^2 (the smaller of the
-            two pads).
+            two pads), estimated on the planner's footprint grid.
         faces: Indices of the two mesh faces (or facets) the pads rest on, ``(-y pad, +y pad)``.
     """
 
@@ -31,6 +31,12 @@ class Grasp:
     def axis(self) -> np.ndarray:
         """``(3,) float``: jaw opening axis in the object frame (unit vector)."""
         return self.T_object_grasp[:3, 1]
+
+    @property
+    def contacts(self) -> np.ndarray:
+        """``(2, 3) float``: centres of the ``-y`` and ``+y`` pads, metres, object frame."""
+        y, c = self.T_object_grasp[:3, 1], self.T_object_grasp[:3, 3]
+        return np.stack([c - 0.5 * self.width * y, c + 0.5 * self.width * y])
 
 
 @dataclass(frozen=True, eq=False)
@@ -45,6 +51,12 @@ class GraspGroup:
     axis: np.ndarray
     grasps: tuple[Grasp, ...]
 
+    @property
+    def representative(self) -> Grasp:
+        """The grasp whose axis is closest to the group axis (the first of equals)."""
+        cos = [abs(float(g.axis @ self.axis)) for g in self.grasps]
+        return self.grasps[int(np.argmax(cos))]
+
 
 @dataclass(frozen=True, eq=False)
 class Triplet:
@@ -53,7 +65,17 @@ class Triplet:
     Attributes:
         groups: The three groups, in execution order.
         score: ``|vi·vj| + |vi·vk| + |vj·vk|``; 0 for mutually orthogonal axes.
+        abs_det: ``|det([vi vj vk])|``, 1 for orthogonal axes, 0 when they do not span 3-D.
+        information: Value of the caller's information criterion on the groups'
+            representative poses (larger is better), or ``None`` when ranked by score alone.
     """
 
     groups: tuple[GraspGroup, GraspGroup, GraspGroup]
     score: float
+    abs_det: float = float("nan")
+    information: float | None = None
+
+    @property
+    def axes(self) -> np.ndarray:
+        """``(3, 3) float``: the three group axes as columns, object frame."""
+        return np.column_stack([g.axis for g in self.groups])
