@@ -1,0 +1,592 @@
+"""Handover regrasp search (paper, Fig. 3): three grasps of a triplet on two arms.
+
+Grasp 1 (arm ``"a"``) picks the object from the table, grasp 2 (arm ``"b"``) takes it from
+``"a"`` at a handover pose, grasp 3 (``"a"`` again) takes it back at a handover pose. The search
+is depth first over triplets (and the orders of their groups), grasps within each group,
+candidate handover object poses and IK branches, and returns the first plan whose every
+configuration and every joint-space motion between them is collision free. Single-arm results
+for a (arm, grasp, handover pose) node are cached, so a node that failed once is skipped.
+
+Every configuration is exact analytic IK: ``cell.fk_tcp(arm, q_grasp) == T_world_object @
+T_object_grasp`` to rounding.
+"""
+
+from __future__ import annotations
+
+import itertools
+import logging
+import time
+from collections import Counter
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import trimesh
+from scipy.spatial.transform import Rotation
+
+from planning.dual_arm import ArmState, DualArmCell, ObjectCollider
+from planning.errors import ConfigError, PlanningError
+from planning.types import Grasp, Triplet
+from planning.ur_kinematics import closest_equivalent
+
+__all__ = [
+    "GraspStep",
+    "HandoverConfig",
+    "Motion",
+    "NoHandoverPlanError",
+    "RegraspPlan",
+    "check_motion",
+    "handover_poses",
+    "plan_handover",
+]
+
+_log = logging.getLogger(__name__)
+
+
+class NoHandoverPlanError(PlanningError):
+    """No triplet gave a feasible plan; ``counts`` says how many nodes failed at which stage.
+
+    Attributes:
+        counts: Stage name to number of failed nodes: ``"ik"`` (no IK branch in the limits),
+            ``"collision"`` (every branch of a single arm collides), ``"arms"`` (the two arms or
+            the object between them collide), ``"motion"`` (an interpolated motion collides).
+    """
+
+    def __init__(self, message: str, counts: dict[str, int]) -> None:
+        super().__init__(message)
+        self.counts = dict(counts)
+
+
+@dataclass(frozen=True)
+class HandoverConfig:
+    """Keyword configuration of :func:`plan_handover`.
+
+    Attributes:
+        approach_distance: Back-off of approach and retreat along the jaw's ``-z``, m.
+        lift_height: Lift of the object off the table after grasp 1, m (world ``+z``).
+        finger_clearance: Extra opening per side beyond the grasp width while approaching, m.
+        max_joint_step: Largest joint change between collision-checked motion samples, rad.
+        max_branch_jump: Largest joint change between a grasp and its approach on one IK
+            branch, rad (larger means the branch flipped near a singularity).
+        permute_groups: Also try the other five execution orders of each triplet's groups.
+        handover_poses: ``(P, 4, 4)`` candidate object poses in the world for the handovers, m;
+            ``None`` uses :func:`handover_poses` around the cell's handover centre.
+        max_expansions: Budget of search nodes before giving up.
+    """
+
+    approach_distance: float = 0.06
+    lift_height: float = 0.10
+    finger_clearance: float = 0.006
+    max_joint_step: float = 0.15
+    max_branch_jump: float = 0.8
+    permute_groups: bool = True
+    handover_poses: np.ndarray | None = None
+    max_expansions: int = 20000
+
+    def __post_init__(self) -> None:
+        for name in ("approach_distance", "lift_height", "max_joint_step", "max_branch_jump"):
+            if not getattr(self, name) > 0:
+                raise ConfigError(f"HandoverConfig.{name} must be > 0, got {getattr(self, name)!r}")
+        if self.finger_clearance < 0:
+            raise ConfigError(f"finger_clearance must be >= 0, got {self.finger_clearance!r}")
+        if self.max_expansions < 1:
+            raise ConfigError(f"max_expansions must be >= 1, got {self.max_expansions!r}")
+
+
+@dataclass(frozen=True, eq=False)
+class GraspStep:
+    """One grasp of the plan and the configurations around it.
+
+    Attributes:
+        arm: The arm that closes on the object in this step.
+        grasp: The grasp (``T_object_grasp`` in the object frame).
+        group_index: Index of the grasp's group in the triplet.
+        T_world_object: ``(4, 4)`` object pose assumed while this grasp closes, m.
+        width_open: Finger opening while approaching, m.
+        q_approach: ``(6,)`` rad, jaw backed off by the approach distance along its ``-z``.
+        q_grasp: ``(6,)`` rad, jaw at ``T_world_object @ grasp.T_object_grasp``.
+        q_retreat: ``(6,)`` rad, this arm right after closing: step 1 lifts the object off the
+            table; in a handover the receiver stays (``q_retreat == q_grasp``).
+        holder: The arm holding the object while this one grasps (``None``: the table).
+        q_holder: ``(6,)`` rad, the holder's configuration at ``T_world_object``, or ``None``.
+        q_holder_retreat: ``(6,)`` rad, the holder after opening, backed off along its jaw
+            ``-z``, or ``None``.
+    """
+
+    arm: str
+    grasp: Grasp
+    group_index: int
+    T_world_object: np.ndarray
+    width_open: float
+    q_approach: np.ndarray
+    q_grasp: np.ndarray
+    q_retreat: np.ndarray
+    holder: str | None = None
+    q_holder: np.ndarray | None = None
+    q_holder_retreat: np.ndarray | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class Motion:
+    """A straight joint-space motion of one arm while the other stands still.
+
+    Attributes:
+        label: What the motion does (``"a: approach 1"``...).
+        arm: The moving arm.
+        q_from: ``(6,)`` start, rad.
+        q_to: ``(6,)`` end, rad.
+        width: The moving arm's finger opening, m.
+        carrying: The grasp by which the moving arm carries the object, or ``None``.
+        other: The standing arm.
+        q_other: ``(6,)`` its configuration, rad.
+        width_other: Its finger opening, m.
+        other_holds: The grasp by which the standing arm holds the object, or ``None``.
+        T_world_object: ``(4, 4)`` object pose at the start of the motion, m.
+        on_table: The object rests on the table during the motion (contact allowed).
+    """
+
+    label: str
+    arm: str
+    q_from: np.ndarray
+    q_to: np.ndarray
+    width: float
+    carrying: Grasp | None
+    other: str
+    q_other: np.ndarray
+    width_other: float
+    other_holds: Grasp | None
+    T_world_object: np.ndarray
+    on_table: bool = False
+
+
+@dataclass(frozen=True, eq=False)
+class RegraspPlan:
+    """A feasible three-grasp handover plan, ready to execute.
+
+    Attributes:
+        steps: The three grasps in execution order.
+        motions: Every motion of the plan, in order; finger closing/opening happens between
+            motions (an arm's width changes between consecutive motions).
+        triplet: The triplet the grasps come from.
+        group_order: Execution order of the triplet's groups.
+        T_world_object_table: ``(4, 4)`` the object's pose on the table, m.
+        q_home: Arm name to its ``(6,)`` start configuration, rad.
+        expansions: Search nodes expanded.
+        planning_time: Wall-clock search time, s.
+        failures: Failed-node counts per stage (see :class:`NoHandoverPlanError`).
+    """
+
+    steps: tuple[GraspStep, GraspStep, GraspStep]
+    motions: tuple[Motion, ...]
+    triplet: Triplet
+    group_order: tuple[int, int, int]
+    T_world_object_table: np.ndarray
+    q_home: dict[str, np.ndarray]
+    expansions: int = 0
+    planning_time: float = 0.0
+    failures: dict[str, int] = field(default_factory=dict)
+
+
+def handover_poses(
+    mesh: trimesh.Trimesh, cell: DualArmCell, *, offsets: Sequence[Sequence[float]] | None = None
+) -> np.ndarray:
+    """Candidate handover object poses: the 24 axis-aligned orientations at a few positions.
+
+    The object's bounding-box centre is put at ``cell.handover_center + offset``.
+
+    Args:
+        mesh: Object mesh, metres, object frame.
+        cell: The cell (for the handover centre).
+        offsets: ``(K, 3)`` world offsets, m; default the centre, 5 cm higher and 5 cm back.
+
+    Returns:
+        ``(K * 24, 4, 4)`` world object poses, position-major.
+    """
+    if offsets is None:
+        offsets = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.05), (-0.05, 0.0, 0.0))
+    center = np.asarray(mesh.bounds, dtype=float).mean(axis=0)
+    rotations = Rotation.create_group("O").as_matrix()
+    out = []
+    for off in offsets:
+        p = np.asarray(cell.handover_center) + np.asarray(off, dtype=float)
+        for R in rotations:
+            T = np.eye(4)
+            T[:3, :3] = R
+            T[:3, 3] = p - R @ center
+            out.append(T)
+    return np.array(out)
+
+
+def check_motion(
+    cell: DualArmCell, collider: ObjectCollider, motion: Motion, *, max_joint_step: float = 0.15
+) -> str | None:
+    """Collision check of a motion at samples no more than ``max_joint_step`` apart.
+
+    Returns:
+        ``None`` when every sample (endpoints included) is free, else the collision label of
+        :meth:`DualArmCell.collision` at the first colliding sample.
+    """
+    n = max(1, int(np.ceil(np.max(np.abs(motion.q_to - motion.q_from)) / max_joint_step)))
+    T_world_grasp0 = None
+    if motion.carrying is not None:
+        T_world_grasp0 = motion.T_world_object @ motion.carrying.T_object_grasp
+        T_grasp_object = np.linalg.inv(motion.carrying.T_object_grasp)
+    other = ArmState(motion.q_other, motion.width_other)
+    for s in np.linspace(0.0, 1.0, n + 1):
+        q = (1.0 - s) * motion.q_from + s * motion.q_to
+        T_obj = motion.T_world_object
+        if T_world_grasp0 is not None:
+            T_obj = cell.fk_tcp(motion.arm, q) @ T_grasp_object
+        holder = motion.arm if motion.carrying is not None else (
+            motion.other if motion.other_holds is not None else None)
+        label = cell.collision(
+            {motion.arm: ArmState(q, motion.width), motion.other: other},
+            T_world_object=T_obj, object_collider=collider, holder=holder,
+            object_on_table=motion.on_table,
+        )
+        if label is not None:
+            return label
+    return None
+
+
+def _offset_z(T: np.ndarray, dz: float) -> np.ndarray:
+    """Poses ``T @ Tz(dz)``: moved by ``dz`` along their own z, ``(..., 4, 4)``."""
+    out = np.array(T, dtype=float, copy=True)
+    out[..., :3, 3] += dz * out[..., :3, 2]
+    return out
+
+
+@dataclass
+class _Node:
+    """Single-arm feasible branch at one object pose: grasp and backed-off configurations."""
+
+    q_grasp: np.ndarray
+    q_back: np.ndarray
+
+
+class _PoseNodes:
+    """Lazily evaluated single-arm feasible branches of one (arm, grasp) at each object pose."""
+
+    def __init__(self, search: _Search, arm: str, g: Grasp, T_obj: np.ndarray,
+                 on_table: bool) -> None:
+        self.search, self.arm, self.T_obj, self.on_table = search, arm, T_obj, on_table
+        T_grasp = T_obj @ g.T_object_grasp
+        T_back = _offset_z(T_grasp, -search.cfg.approach_distance)
+        q, valid = search.cell.ik_tcp(arm, np.concatenate([T_grasp, T_back]))
+        P = len(T_obj)
+        self.q_g, self.q_b, self.valid = q[:P], q[P:], valid[:P] & valid[P:]
+        self.width = search.width_open(g)
+        self._done: dict[int, list[_Node]] = {}
+
+    def __len__(self) -> int:
+        return len(self.T_obj)
+
+    def __getitem__(self, p: int) -> list[_Node]:
+        if p in self._done:
+            return self._done[p]
+        s, arm = self.search, self.arm
+        params = s.cell.params
+        feasible, any_ik = [], False
+        for b in np.nonzero(self.valid[p])[0]:
+            qg = closest_equivalent(self.q_g[p, b], s.home[arm], params)
+            qb = closest_equivalent(self.q_b[p, b], qg, params)
+            if np.max(np.abs(qb - qg)) > s.cfg.max_branch_jump:
+                continue
+            any_ik = True
+            if all(
+                s.cell.collision(
+                    {arm: ArmState(qq, self.width)}, T_world_object=self.T_obj[p],
+                    object_collider=s.collider, object_on_table=self.on_table,
+                ) is None
+                for qq in (qg, qb)
+            ):
+                feasible.append(_Node(qg, qb))
+        if not any_ik:
+            s.fails["ik"] += 1
+        elif not feasible:
+            s.fails["collision"] += 1
+        self._done[p] = feasible
+        return feasible
+
+
+class _Search:
+    def __init__(self, cell: DualArmCell, collider: ObjectCollider, T_table: np.ndarray,
+                 cfg: HandoverConfig, poses: np.ndarray, rng: np.random.Generator) -> None:
+        self.cell, self.collider, self.cfg, self.rng = cell, collider, cfg, rng
+        self.T_table = T_table
+        self.T_lift = T_table.copy()
+        self.T_lift[2, 3] += cfg.lift_height
+        self.poses = poses
+        self.fails: Counter[str] = Counter()
+        self.expansions = 0
+        self._cache: dict[tuple[str, int, str], _PoseNodes] = {}
+        self.arm_a, self.arm_b = cell.arms[:2]
+        self.home = cell.q_home
+        self.home_width = cell.gripper.stroke
+        # Unit direction from each arm's shoulder to the handover centre: a hand whose approach
+        # points along it reaches the object from its own side, clear of the other hand.
+        self.reach_dir = {}
+        for arm in cell.arms:
+            shoulder = cell.T_world_base[arm] @ np.array([0.0, 0.0, cell.params.d[0], 1.0])
+            d = np.asarray(cell.handover_center) - shoulder[:3]
+            self.reach_dir[arm] = d / np.linalg.norm(d)
+        self.size = float(np.linalg.norm(np.ptp(collider.mesh.vertices, axis=0)))
+
+    def order_poses(self, arm: str, g: Grasp, first: int | None = None) -> list[int]:
+        """Handover pose indices, best aligned approach of ``arm`` with ``g`` first."""
+        approach = self.poses[:, :3, :3] @ g.T_object_grasp[:3, 2]
+        order = list(np.argsort(-(approach @ self.reach_dir[arm]), kind="stable"))
+        if first is not None:
+            order.remove(first)
+            order.insert(0, first)
+        return [int(h) for h in order]
+
+    def order_grasps(self, arm: str, grasps: Sequence[Grasp], T_obj: np.ndarray,
+                     other: Grasp) -> list[Grasp]:
+        """Grasps with the approach of ``arm`` best aligned and far from ``other`` first."""
+        c0 = other.T_object_grasp[:3, 3]
+        score = [
+            (T_obj[:3, :3] @ g.T_object_grasp[:3, 2]) @ self.reach_dir[arm]
+            + 2.0 * np.linalg.norm(g.T_object_grasp[:3, 3] - c0) / self.size
+            for g in grasps
+        ]
+        return [grasps[i] for i in np.argsort(-np.asarray(score), kind="stable")]
+
+    def width_open(self, g: Grasp) -> float:
+        return min(self.cell.gripper.stroke, g.width + 2.0 * self.cfg.finger_clearance)
+
+    def _tick(self) -> None:
+        self.expansions += 1
+        if self.expansions > self.cfg.max_expansions:
+            raise _BudgetExhaustedError
+
+    def nodes(self, arm: str, g: Grasp, where: str) -> _PoseNodes:
+        """Per object pose, the single-arm feasible branches of ``arm`` with grasp ``g``.
+
+        ``where`` is ``"table"`` (one pose: the table pose; back-off = approach) or
+        ``"handover"`` (all candidate poses). IK runs once for all poses; the collision checks
+        of a pose run on first access and are cached, so a failing node is evaluated once.
+        """
+        key = (arm, id(g), where)
+        if key not in self._cache:
+            T_obj = self.T_table[None] if where == "table" else self.poses
+            self._cache[key] = _PoseNodes(self, arm, g, T_obj, where == "table")
+        return self._cache[key]
+
+    def motion_ok(self, m: Motion) -> bool:
+        if check_motion(self.cell, self.collider, m, max_joint_step=self.cfg.max_joint_step):
+            self.fails["motion"] += 1
+            return False
+        return True
+
+    def state_ok(self, states: dict[str, ArmState]) -> bool:
+        # Each arm passed its self, table and object checks at this object pose in nodes(),
+        # so only the arms against each other remain.
+        if self.cell.collision(states, check_self=False, check_table=False) is not None:
+            self.fails["arms"] += 1
+            return False
+        return True
+
+    def run(self, grasps: Sequence[Sequence[Grasp]]) -> tuple[list[GraspStep], list[Motion]] | None:
+        A, B = self.arm_a, self.arm_b
+        down = np.array([0.0, 0.0, -1.0])
+        top_first = np.argsort(
+            [-(self.T_table[:3, :3] @ g.T_object_grasp[:3, 2]) @ down for g in grasps[0]],
+            kind="stable",
+        )
+        for g1 in (grasps[0][i] for i in top_first):
+            w1 = self.width_open(g1)
+            for n1 in self.nodes(A, g1, "table")[0]:
+                self._tick()
+                lifts = self.cell.ik_tcp(A, (self.T_lift @ g1.T_object_grasp)[None])
+                q_lift = _same_branch(lifts, n1.q_grasp, self.cfg.max_branch_jump, self.cell)
+                if q_lift is None:
+                    self.fails["ik"] += 1
+                    continue
+                motions1 = [
+                    Motion("a: approach 1", A, self.home[A], n1.q_back, w1, None, B, self.home[B],
+                           self.home_width, None, self.T_table, True),
+                    Motion("a: grasp 1", A, n1.q_back, n1.q_grasp, w1, None, B, self.home[B],
+                           self.home_width, None, self.T_table, True),
+                    Motion("a: lift", A, n1.q_grasp, q_lift, g1.width, g1, B, self.home[B],
+                           self.home_width, None, self.T_table, True),
+                ]
+                if not all(self.motion_ok(m) for m in motions1):
+                    continue
+                step1 = GraspStep(A, g1, 0, self.T_table, w1, n1.q_back, n1.q_grasp, q_lift)
+                found = self._handover_2(grasps, step1, motions1)
+                if found is not None:
+                    return found
+        return None
+
+    def _handover_2(self, grasps, step1, motions):
+        A, B = self.arm_a, self.arm_b
+        g1 = step1.grasp
+        for h2 in self.order_poses(A, g1):
+            for hold in self.nodes(A, g1, "handover")[h2]:
+                self._tick()
+                q_hold = closest_equivalent(hold.q_grasp, step1.q_retreat, self.cell.params)
+                q_rel = closest_equivalent(hold.q_back, q_hold, self.cell.params)
+                carry = Motion("a: carry to handover 2", A, step1.q_retreat, q_hold, g1.width, g1,
+                               B, self.home[B], self.home_width, None, self.T_lift)
+                if not self.motion_ok(carry):
+                    continue
+                T2 = self.poses[h2]
+                for g2 in self.order_grasps(B, grasps[1], T2, g1):
+                    w2 = self.width_open(g2)
+                    for n2 in self.nodes(B, g2, "handover")[h2]:
+                        self._tick()
+                        if not (self.state_ok({A: ArmState(q_hold, g1.width),
+                                               B: ArmState(n2.q_grasp, w2)})
+                                and self.state_ok({A: ArmState(q_hold, g1.width),
+                                                   B: ArmState(n2.q_back, w2)})):
+                            continue
+                        m2 = [
+                            Motion("b: approach 2", B, self.home[B], n2.q_back, w2, None, A,
+                                   q_hold, g1.width, g1, T2),
+                            Motion("b: grasp 2", B, n2.q_back, n2.q_grasp, w2, None, A, q_hold,
+                                   g1.width, g1, T2),
+                            Motion("a: release 2", A, q_hold, q_rel, self.width_open(g1), None,
+                                   B, n2.q_grasp, g2.width, g2, T2),
+                        ]
+                        if not all(self.motion_ok(m) for m in m2):
+                            continue
+                        step2 = GraspStep(B, g2, 1, T2, w2, n2.q_back, n2.q_grasp, n2.q_grasp,
+                                          A, q_hold, q_rel)
+                        found = self._handover_3(grasps, step1, step2, h2, [*motions, carry, *m2])
+                        if found is not None:
+                            return found
+        return None
+
+    def _handover_3(self, grasps, step1, step2, h2, motions):
+        A, B = self.arm_a, self.arm_b
+        g2, q_rel2 = step2.grasp, step2.q_holder_retreat
+        w1 = step1.width_open
+        for h3 in self.order_poses(B, g2, first=h2):
+            if h3 == h2:
+                # B keeps the object where it took it; its back-off there is its approach.
+                holds = [_Node(step2.q_grasp, step2.q_approach)]
+            else:
+                holds = self.nodes(B, g2, "handover")[h3]
+            T3 = self.poses[h3]
+            for hold in holds:
+                self._tick()
+                q_hold = closest_equivalent(hold.q_grasp, step2.q_grasp, self.cell.params)
+                q_rel = closest_equivalent(hold.q_back, q_hold, self.cell.params)
+                carry = Motion("b: carry to handover 3", B, step2.q_grasp, q_hold, g2.width, g2,
+                               A, q_rel2, w1, None, step2.T_world_object)
+                if h3 != h2 and not self.motion_ok(carry):
+                    continue
+                for g3 in self.order_grasps(A, grasps[2], T3, g2):
+                    w3 = self.width_open(g3)
+                    for n3 in self.nodes(A, g3, "handover")[h3]:
+                        self._tick()
+                        q_app = closest_equivalent(n3.q_back, q_rel2, self.cell.params)
+                        q_g3 = closest_equivalent(n3.q_grasp, q_app, self.cell.params)
+                        if not (self.state_ok({B: ArmState(q_hold, g2.width),
+                                               A: ArmState(q_g3, w3)})
+                                and self.state_ok({B: ArmState(q_hold, g2.width),
+                                                   A: ArmState(q_app, w3)})):
+                            continue
+                        m3 = [
+                            Motion("a: approach 3", A, q_rel2, q_app, w3, None, B, q_hold,
+                                   g2.width, g2, T3),
+                            Motion("a: grasp 3", A, q_app, q_g3, w3, None, B, q_hold, g2.width,
+                                   g2, T3),
+                            Motion("b: release 3", B, q_hold, q_rel, self.width_open(g2), None,
+                                   A, q_g3, g3.width, g3, T3),
+                        ]
+                        if not all(self.motion_ok(m) for m in m3):
+                            continue
+                        step3 = GraspStep(A, g3, 2, T3, w3, q_app, q_g3, q_g3, B, q_hold, q_rel)
+                        prefix = [carry] if h3 != h2 else []
+                        return [step1, step2, step3], [*motions, *prefix, *m3]
+        return None
+
+
+class _BudgetExhaustedError(Exception):
+    pass
+
+
+def _same_branch(ik: tuple[np.ndarray, np.ndarray], q_ref: np.ndarray, max_jump: float,
+                 cell: DualArmCell) -> np.ndarray | None:
+    """The IK solution of one pose nearest ``q_ref`` if within ``max_jump`` rad per joint."""
+    q, valid = ik[0][0], ik[1][0]
+    best, best_jump = None, max_jump
+    for b in np.nonzero(valid)[0]:
+        cand = closest_equivalent(q[b], q_ref, cell.params)
+        jump = float(np.max(np.abs(cand - q_ref)))
+        if jump <= best_jump:
+            best, best_jump = cand, jump
+    return best
+
+
+def plan_handover(
+    triplets: Sequence[Triplet],
+    object_mesh: trimesh.Trimesh,
+    T_world_object_table: np.ndarray,
+    cell: DualArmCell,
+    rng: np.random.Generator,
+    **config: object,
+) -> RegraspPlan:
+    """Search the first feasible three-grasp handover plan over ranked triplets.
+
+    Args:
+        triplets: Ranked triplets (best first), e.g. from ``planning.rank_triplets``.
+        object_mesh: Object mesh, metres, object frame (the frame of the grasps).
+        T_world_object_table: ``(4, 4)`` the object's resting pose on the table, m.
+        cell: The two-arm cell; its first arm picks, the second receives.
+        rng: Shuffles the grasps within each group (the search order, not the result's
+            validity).
+        **config: Fields of :class:`HandoverConfig`.
+
+    Returns:
+        The first feasible :class:`RegraspPlan`.
+
+    Raises:
+        ConfigError: On a bad configuration value or an empty triplet list.
+        NoHandoverPlanError: When no plan is feasible, with failure counts per stage.
+    """
+    cfg = HandoverConfig(**config)  # type: ignore[arg-type]
+    if len(triplets) == 0:
+        raise ConfigError("plan_handover needs at least one triplet, got none")
+    T_table = np.asarray(T_world_object_table, dtype=float)
+    if T_table.shape != (4, 4):
+        raise ConfigError(f"T_world_object_table must be (4, 4), got shape {T_table.shape}")
+    poses = (np.asarray(cfg.handover_poses, dtype=float) if cfg.handover_poses is not None
+             else handover_poses(object_mesh, cell))
+    collider = ObjectCollider.from_mesh(object_mesh)
+    search = _Search(cell, collider, T_table, cfg, poses, rng)
+    t0 = time.perf_counter()
+    orders = list(itertools.permutations(range(3))) if cfg.permute_groups else [(0, 1, 2)]
+    exhausted = False
+    try:
+        for triplet in triplets:
+            shuffled = [[g.grasps[i] for i in rng.permutation(len(g.grasps))]
+                        for g in triplet.groups]
+            for order in orders:
+                found = search.run([shuffled[i] for i in order])
+                if found is None:
+                    continue
+                steps, motions = found
+                steps = [_with_group(s, order[s.group_index]) for s in steps]
+                elapsed = time.perf_counter() - t0
+                _log.info("handover plan found after %d expansions, %.3f s", search.expansions,
+                          elapsed)
+                return RegraspPlan(tuple(steps), tuple(motions), triplet, tuple(order), T_table,
+                                   {k: v.copy() for k, v in cell.q_home.items()},
+                                   search.expansions, elapsed, dict(search.fails))
+    except _BudgetExhaustedError:
+        exhausted = True
+    counts = {k: search.fails.get(k, 0) for k in ("ik", "collision", "arms", "motion")}
+    detail = ", ".join(f"{k}={v}" for k, v in counts.items())
+    why = f"search budget of {cfg.max_expansions} expansions exhausted" if exhausted else (
+        f"all {len(triplets)} triplets tried")
+    raise NoHandoverPlanError(f"no feasible handover plan ({why}); failed nodes: {detail}",
+                              counts)
+
+
+def _with_group(step: GraspStep, group_index: int) -> GraspStep:
+    return GraspStep(step.arm, step.grasp, group_index, step.T_world_object, step.width_open,
+                     step.q_approach, step.q_grasp, step.q_retreat, step.holder, step.q_holder,
+                     step.q_holder_retreat)

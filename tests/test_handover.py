@@ -1,0 +1,140 @@
+"""Handover regrasp search on the L bar with the real grasp planner, verified independently."""
+
+from __future__ import annotations
+
+import coal
+import numpy as np
+import pytest
+import trimesh
+
+from planning import HandE, group_by_axis, l_bar, plan_grasps, rank_triplets
+from planning.dual_arm import ArmState, DualArmCell, ObjectCollider, yaw_pose
+from planning.errors import ConfigError, PlanningError
+from planning.handover import NoHandoverPlanError, check_motion, plan_handover
+from planning.plan_visual import export_plan_glb
+
+
+@pytest.fixture(scope="module")
+def setup():
+    mesh = l_bar()
+    rng = np.random.default_rng(7)
+    grasps = plan_grasps(mesh, HandE(), rng)
+    triplets = rank_triplets(group_by_axis(grasps))
+    return mesh, triplets, DualArmCell()
+
+
+def _coal_box(half: np.ndarray, T: np.ndarray) -> tuple[coal.Box, coal.Transform3s]:
+    return coal.Box(*(2 * half)), coal.Transform3s(T[:3, :3].copy(), T[:3, 3].copy())
+
+
+def _hand_boxes(cell: DualArmCell, arm: str, q: np.ndarray, width: float, shrink: float):
+    T_world_grasp = cell.fk_tcp(arm, q)
+    return [_coal_box(b.half_extents - shrink, T_world_grasp @ b.T_grasp_box)
+            for b in cell.gripper.boxes(width)]
+
+
+def _collide(a, b) -> bool:
+    return coal.collide(a[0], a[1], b[0], b[1], coal.CollisionRequest(),
+                        coal.CollisionResult()) > 0
+
+
+def _verify(plan, mesh, cell):
+    """Independent checks: exact grasp kinematics, a consistent object chain, free motions."""
+    steps = plan.steps
+    assert [s.arm for s in steps] == ["a", "b", "a"]
+    assert sorted(plan.group_order) == [0, 1, 2]
+    for k, s in enumerate(steps):
+        assert s.grasp in plan.triplet.groups[plan.group_order[k]].grasps
+        T_world_grasp = s.T_world_object @ s.grasp.T_object_grasp
+        np.testing.assert_allclose(cell.fk_tcp(s.arm, s.q_grasp), T_world_grasp, atol=1e-9)
+        T_approach = T_world_grasp.copy()
+        T_approach[:3, 3] -= 0.06 * T_world_grasp[:3, 2]
+        np.testing.assert_allclose(cell.fk_tcp(s.arm, s.q_approach), T_approach, atol=1e-9)
+        if k > 0:
+            # The holder really holds the object where the receiver expects it.
+            prev = steps[k - 1].grasp
+            np.testing.assert_allclose(cell.fk_tcp(s.holder, s.q_holder),
+                                       s.T_world_object @ prev.T_object_grasp, atol=1e-9)
+        # The two hands at the grasp moment, by direct coal calls on HandE boxes.
+        if s.holder is not None:
+            mine = _hand_boxes(cell, s.arm, s.q_grasp, s.width_open, 0.0)
+            theirs = _hand_boxes(cell, s.holder, s.q_holder, steps[k - 1].grasp.width, 0.0)
+            assert not any(_collide(a, b) for a in mine for b in theirs)
+    np.testing.assert_allclose(steps[0].T_world_object, plan.T_world_object_table)
+    lifted = cell.fk_tcp("a", steps[0].q_retreat) @ np.linalg.inv(steps[0].grasp.T_object_grasp)
+    assert lifted[2, 3] - plan.T_world_object_table[2, 3] == pytest.approx(0.10, abs=1e-9)
+    # Motions chain: each arm starts where it last stopped; every sample is collision free.
+    last = {arm: q.copy() for arm, q in plan.q_home.items()}
+    collider = ObjectCollider.from_mesh(mesh)
+    for m in plan.motions:
+        np.testing.assert_allclose(m.q_from, last[m.arm], atol=1e-12)
+        np.testing.assert_allclose(m.q_other, last[m.other], atol=1e-12)
+        last[m.arm] = m.q_to
+        assert check_motion(cell, collider, m, max_joint_step=0.05) is None, m.label
+    # The object never sinks into the table.
+    for s in steps[1:]:
+        z = trimesh.transform_points(mesh.vertices, s.T_world_object)[:, 2]
+        assert z.min() > cell.table_top_z
+
+
+def test_feasible_plans_from_random_table_placements(setup, tmp_path):
+    mesh, triplets, cell = setup
+    rng = np.random.default_rng(11)
+    for trial in range(3):
+        x, y = np.asarray(cell.pick_center[:2]) + rng.uniform(-0.03, 0.03, size=2)
+        T_table = yaw_pose(x, y, cell.table_top_z, rng.uniform(-np.pi, np.pi))
+        plan = plan_handover(triplets, mesh, T_table, cell, rng)
+        _verify(plan, mesh, cell)
+        assert plan.planning_time < 5.0
+        if trial == 0:
+            path = export_plan_glb(plan, cell, mesh, tmp_path / "plan.glb")
+            scene = trimesh.load(path)
+            assert len(scene.geometry) == 3 * (2 + 2 * 12)
+
+
+def test_out_of_reach_object_names_the_failing_stage(setup):
+    mesh, triplets, cell = setup
+    T_far = yaw_pose(3.0, 0.0, cell.table_top_z, 0.0)
+    with pytest.raises(NoHandoverPlanError, match=r"ik=\d+") as info:
+        plan_handover(triplets, mesh, T_far, cell, np.random.default_rng(0),
+                      permute_groups=False)
+    assert isinstance(info.value, PlanningError)
+    assert info.value.counts["ik"] > 0
+    assert info.value.counts["collision"] == 0
+
+
+def test_bad_configuration_is_rejected(setup):
+    mesh, triplets, cell = setup
+    with pytest.raises(ConfigError, match="approach_distance"):
+        plan_handover(triplets, mesh, np.eye(4), cell, np.random.default_rng(0),
+                      approach_distance=-0.01)
+    with pytest.raises(ConfigError, match="at least one triplet"):
+        plan_handover([], mesh, np.eye(4), cell, np.random.default_rng(0))
+
+
+def test_collision_model_detects_the_obvious(setup):
+    _, _, cell = setup
+    home = {arm: ArmState(cell.q_home[arm], 0.05) for arm in cell.arms}
+    assert cell.collision(home) is None
+    # Two arms mounted 5 cm apart in the same pose overlap; 1.5 m apart they do not.
+    for dy, expected in ((0.05, "arms"), (1.5, None)):
+        close = DualArmCell(T_world_base={"a": yaw_pose(0.1, dy, 0.0, np.pi),
+                                          "b": yaw_pose(0.1, 0.0, 0.0, np.pi)},
+                            q_home={"a": cell.q_home["a"], "b": cell.q_home["a"]})
+        same = {arm: ArmState(cell.q_home["a"], 0.05) for arm in close.arms}
+        assert close.collision(same) == expected
+    # The upper arm pointing straight down goes through the table.
+    q = cell.q_home["a"].copy()
+    q[1] = np.pi / 2
+    assert cell.collision({"a": ArmState(q, 0.05)}) == "table:a"
+    # A hand buried inside a large object: its surfaces alone would miss it.
+    T_world_grasp = cell.fk_tcp("a", cell.q_home["a"])
+    block = trimesh.creation.box(extents=(0.5, 0.5, 0.5))
+    T_world_block = T_world_grasp.copy()
+    T_world_block[:3, 3] -= 0.08 * T_world_grasp[:3, 2]
+    big = ObjectCollider.from_mesh(block)
+    state = {"a": ArmState(cell.q_home["a"], 0.0)}
+    label = cell.collision(state, T_world_object=T_world_block, object_collider=big)
+    assert label == "object:a"
+    T_world_block[:3, 3] += (0.0, 0.0, 0.6)
+    assert cell.collision(state, T_world_object=T_world_block, object_collider=big) is None
