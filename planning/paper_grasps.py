@@ -2,9 +2,10 @@
 
 The planned jaw frames of three grasps on the L bar (square 25 mm section, arms 125/100 mm) and
 on the L with a diamond (rhombus) section of 75 deg acute angle, in the object frames of the
-authors' meshes: the long arm along y (``y`` in ``[-112.5, 12.5]`` mm for the L bar), the short
-arm along z (``z`` in ``[0, 100]`` mm), 25 mm thick. These are what the grasp planner finds on
-those meshes, fixed here so the estimator and its demo need no mesh.
+project's meshes (:func:`planning.l_bar`, :func:`planning.diamond_l`, in the frame of the
+authors' ``lshape.stl``): the long arm along y (``y`` in ``[-112.5, 12.5]`` mm), the short arm
+along z (``z`` in ``[0, 100]`` mm), 25 mm thick. Each is a grasp the planner accepts on that
+mesh (a test checks it), fixed here so the estimator and its demo need no mesh.
 
 Jaw frame: column 2 (y) the opening axis, column 3 (z) the approach direction, x = y × z.
 """
@@ -14,6 +15,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
+
+from planning.errors import UnknownObjectError
 
 __all__ = ["PAPER_OBJECTS", "jaw_frame", "paper_grasps"]
 
@@ -59,19 +62,19 @@ def _l_bar() -> np.ndarray:
 
 
 def _diamond_l() -> np.ndarray:
-    # Side-face normals of the short arm's rhombus, as in the authors' tiltedlshape.stl:
-    # 45.85 deg from x, and 105 deg further round (75 deg with the sign ignored).
-    phi = math.atan2(0.717494, 0.696565)
-    n_c = [math.cos(phi), math.sin(phi), 0.0]
-    n_d = [math.cos(phi - math.radians(105.0)), math.sin(phi - math.radians(105.0)), 0.0]
-    short_arm_center = [0.000775, -0.01565, 0.07]
+    # The section's centroid sits at x = -thickness / (2 tan 75deg) in both arms
+    # (planning.objects.diamond_l); the short arm's side normals are +-y and
+    # +-(sin 75, -cos 75, 0), 75 deg apart with the sign ignored.
+    a = math.radians(75.0)
+    x_c = -0.5 * 0.025 / math.tan(a)
+    short_arm_center = [x_c, 0.0, 0.07]
     return np.array(
         [
-            # 1: top and bottom faces of the long arm (jaw axis z).
-            jaw_frame([-0.0033, -0.07, 0.0125], [0.0, 0.0, 1.0], [-1.0, 0.0, 0.0]),
+            # 1: top and bottom faces of the long arm (jaw axis z), from the side.
+            jaw_frame([x_c, -0.07, 0.0125], [0.0, 0.0, 1.0], [-1.0, 0.0, 0.0]),
             # 2 and 3: the two pairs of side faces of the short arm, from above.
-            jaw_frame(short_arm_center, n_c, [0.0, 0.0, -1.0]),
-            jaw_frame(short_arm_center, n_d, [0.0, 0.0, -1.0]),
+            jaw_frame(short_arm_center, [0.0, 1.0, 0.0], [0.0, 0.0, -1.0]),
+            jaw_frame(short_arm_center, [math.sin(a), -math.cos(a), 0.0], [0.0, 0.0, -1.0]),
         ]
     )
 
@@ -86,10 +89,12 @@ def paper_grasps(obj: str) -> np.ndarray:
         ``(3, 4, 4) float``: ``T_object_grasp`` of grasps 1, 2, 3 in execution order (metres).
 
     Raises:
-        ValueError: For an unknown object name.
+        UnknownObjectError: For an unknown object name.
     """
     if obj == "l_bar":
         return _l_bar()
     if obj == "diamond_l":
         return _diamond_l()
-    raise ValueError(f"unknown object {obj!r}; built-in objects: {', '.join(PAPER_OBJECTS)}")
+    raise UnknownObjectError(
+        f"unknown object {obj!r}; built-in objects: {', '.join(PAPER_OBJECTS)}"
+    )
