@@ -43,3 +43,16 @@ def test_triplets_have_the_papers_eq1_score(obj, score):
 def test_unknown_object_is_a_planning_error():
     with pytest.raises(PlanningError, match="unknown object 'cube'"):
         paper_grasps("cube")
+
+
+def test_triplets_rerank_by_the_estimators_predicted_information():
+    import estimator
+    from planning import HandE, group_by_axis, plan_grasps, rank_triplets
+
+    groups = group_by_axis(plan_grasps(diamond_l(), HandE(), np.random.default_rng(0)))
+    ranked = rank_triplets(groups, information=estimator.triplet_information)
+    info = [t.information for t in ranked]
+    assert info == sorted(info, reverse=True)  # best predicted information first
+    assert ranked[0].score == pytest.approx(math.cos(math.radians(75)), abs=1e-3)
+    # The near-orthogonal triplet carries more information than the worst one.
+    assert info[0] > info[-1] + 1.0
