@@ -24,7 +24,7 @@ import math
 import multiprocessing
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -59,6 +59,10 @@ __all__ = [
 _LOG = logging.getLogger(__name__)
 _DEFAULT_SIGMA_T = 2e-4
 _DEFAULT_SIGMA_R = math.radians(0.1)
+#: Sweep points of :func:`run_comparison`: noise scales, axis angles, slip sizes x {3, 4 grasps}.
+_NOISE_SCALES = (0.0, 0.5, 1.0, 2.0, 4.0)
+_AXIS_ANGLES = (90.0, 75.0, 60.0, 45.0, 30.0, 20.0)
+_SLIP_SIZES = (0.0, 0.5, 1.0, 2.0, 4.0)
 
 
 @dataclass(frozen=True)
@@ -317,6 +321,7 @@ def run_monte_carlo(
     config: MonteCarloConfig | None = None,
     *,
     executor: concurrent.futures.Executor | None = None,
+    progress: Callable[[int], None] | None = None,
 ) -> MonteCarloResult:
     """Run every method on ``config.n_trials`` simulated regrasp sequences.
 
@@ -325,6 +330,8 @@ def run_monte_carlo(
         config: What to simulate; default :class:`MonteCarloConfig`.
         executor: Runs the chunks (e.g. a ``ProcessPoolExecutor`` with the ``"spawn"`` context,
             or a Dask client's executor); ``None`` runs them in this process.
+        progress: Called with the number of trials of each chunk as it finishes (for a
+            progress bar); chunks may finish out of order, results are collected in order.
 
     Returns:
         The :class:`MonteCarloResult`; identical numbers (run times aside) for any executor.
@@ -336,10 +343,17 @@ def run_monte_carlo(
         sizes.append(cfg.n_trials % cfg.chunk_size)
     seeds = np.random.SeedSequence(cfg.seed).spawn(len(sizes))
     if executor is None:
-        chunks = [_run_chunk(grasps, cfg, n, s) for n, s in zip(sizes, seeds, strict=True)]
+        chunks = []
+        for n, s in zip(sizes, seeds, strict=True):
+            chunks.append(_run_chunk(grasps, cfg, n, s))
+            if progress is not None:
+                progress(n)
     else:
         futures = [executor.submit(_run_chunk, grasps, cfg, n, s)
                    for n, s in zip(sizes, seeds, strict=True)]
+        if progress is not None:
+            for n, f in zip(sizes, futures, strict=True):
+                f.add_done_callback(lambda _, n=n: progress(n))
         chunks = [f.result() for f in futures]
     crlb_p, crlb_r = np.sqrt(np.mean(np.concatenate([c[0]["crlb"] for c in chunks]), axis=0))
     chunks = [c[1] for c in chunks]
@@ -363,42 +377,47 @@ def run_monte_carlo(
 
 def sweep_noise(
     obj: str | np.ndarray,
-    scales: Sequence[float] = (0.0, 0.5, 1.0, 2.0, 4.0),
+    scales: Sequence[float] = _NOISE_SCALES,
     config: MonteCarloConfig | None = None,
     *,
     executor: concurrent.futures.Executor | None = None,
+    progress: Callable[[int], None] | None = None,
 ) -> Sweep:
     """Monte Carlo at noise ``scale * (config.noise_translation, config.noise_rotation)``."""
     cfg = config or MonteCarloConfig()
     results = tuple(
         run_monte_carlo(obj, replace(cfg, noise_translation=s * cfg.noise_translation,
-                                     noise_rotation=s * cfg.noise_rotation), executor=executor)
+                                     noise_rotation=s * cfg.noise_rotation), executor=executor,
+                        progress=progress)
         for s in scales
     )
     return Sweep("noise scale", tuple(float(s) for s in scales), results, ("",) * len(scales))
 
 
 def sweep_non_orthogonality(
-    angles_deg: Sequence[float] = (90.0, 75.0, 60.0, 45.0, 30.0, 20.0),
+    angles_deg: Sequence[float] = _AXIS_ANGLES,
     config: MonteCarloConfig | None = None,
     *,
     executor: concurrent.futures.Executor | None = None,
+    progress: Callable[[int], None] | None = None,
 ) -> Sweep:
     """Monte Carlo on :func:`synthetic_grasps` triplets whose axes 2 and 3 are ``alpha`` apart."""
     cfg = config or MonteCarloConfig()
-    results = tuple(run_monte_carlo(synthetic_grasps(a), cfg, executor=executor)
+    results = tuple(run_monte_carlo(synthetic_grasps(a), cfg, executor=executor,
+                                    progress=progress)
                     for a in angles_deg)
     return Sweep("axis angle (deg)", tuple(float(a) for a in angles_deg), results,
                  ("",) * len(angles_deg))
 
 
 def sweep_slip(
-    sizes_mm: Sequence[float] = (0.0, 0.5, 1.0, 2.0, 4.0),
+    sizes_mm: Sequence[float] = _SLIP_SIZES,
     *,
     deg_per_mm: float = 0.5,
     slip_index: int = 1,
     config: MonteCarloConfig | None = None,
     executor: concurrent.futures.Executor | None = None,
+    progress: Callable[[int], None] | None = None,
 ) -> Sweep:
     """One slipped grasp of growing size, on the synthetic orthogonal triplet, with a 4th or not.
 
@@ -413,7 +432,7 @@ def sweep_slip(
         for s in sizes_mm:
             run = replace(cfg, slip_index=slip_index, slip_translation=1e-3 * s,
                           slip_rotation=math.radians(deg_per_mm * s))
-            results.append(run_monte_carlo(grasps, run, executor=executor))
+            results.append(run_monte_carlo(grasps, run, executor=executor, progress=progress))
             values.append(float(s))
             variant.append(f"{len(grasps)} grasps")
     return Sweep("slip size (mm)", tuple(values), tuple(results), tuple(variant))
@@ -476,6 +495,12 @@ class ComparisonReport:
     files: tuple[Path, ...]
 
 
+def comparison_trial_count(n_trials: int, sweep_trials: int) -> int:
+    """How many trials :func:`run_comparison` simulates (for a progress bar's total)."""
+    points = len(_NOISE_SCALES) + len(_AXIS_ANGLES) + 2 * len(_SLIP_SIZES)
+    return n_trials + sweep_trials * points
+
+
 def run_comparison(
     out_dir: str | Path | None = None,
     *,
@@ -484,6 +509,7 @@ def run_comparison(
     sweep_trials: int = 40,
     seed: int = 0,
     executor: concurrent.futures.Executor | None = None,
+    progress: Callable[[int], None] | None = None,
 ) -> ComparisonReport:
     """The comparison and the three sweeps; with ``out_dir``, write ``table.txt`` and figures.
 
@@ -494,16 +520,17 @@ def run_comparison(
         sweep_trials: Trials per sweep point.
         seed: Root seed.
         executor: See :func:`run_monte_carlo`.
+        progress: See :func:`run_monte_carlo`; called for every chunk of every run.
 
     Returns:
         The :class:`ComparisonReport`.
     """
     base = MonteCarloConfig(n_trials=n_trials, seed=seed)
     sweep_cfg = replace(base, n_trials=sweep_trials)
-    comparison = run_monte_carlo(obj, base, executor=executor)
-    noise = sweep_noise(obj, config=sweep_cfg, executor=executor)
-    ortho = sweep_non_orthogonality(config=sweep_cfg, executor=executor)
-    slip = sweep_slip(config=sweep_cfg, executor=executor)
+    comparison = run_monte_carlo(obj, base, executor=executor, progress=progress)
+    noise = sweep_noise(obj, config=sweep_cfg, executor=executor, progress=progress)
+    ortho = sweep_non_orthogonality(config=sweep_cfg, executor=executor, progress=progress)
+    slip = sweep_slip(config=sweep_cfg, executor=executor, progress=progress)
     name = obj if isinstance(obj, str) else f"{len(obj)} grasps"
     table = "\n\n".join([
         format_table(comparison, f"== Comparison on {name} =="),

@@ -1,0 +1,53 @@
+"""The ``regrasp`` command line: plan, simulate, estimate, compare, sweep, table1.
+
+Every subcommand that draws random numbers takes ``--seed``; every one that writes files takes
+``--out``. Errors of the library (bad logs, degenerate grasps, unreachable plans) are printed as
+one line on standard error with exit code 2, never as a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import os
+import sys
+from collections.abc import Sequence
+
+from estimator import EstimatorError
+from planning import PlanningError
+from sim.cli import compare_cmd, estimate_cmd, plan_cmd, sweep_cmd
+
+__all__ = ["build_parser", "main"]
+
+SUBCOMMANDS = (plan_cmd, estimate_cmd, compare_cmd, sweep_cmd)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser with every subcommand."""
+    parser = argparse.ArgumentParser(
+        prog="regrasp",
+        description="Reduce an object's pose uncertainty by bimanual regrasping: plan grasp "
+        "triplets, simulate handovers, estimate the pose from measured jaw poses.",
+    )
+    parser.add_argument("-v", "--verbose", action="store_true", help="log progress (INFO)")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for module in SUBCOMMANDS:
+        module.add_parser(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``regrasp`` console script; returns the exit code."""
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
+                        format="%(levelname)s %(name)s: %(message)s")
+    try:
+        return args.run(args, sys.stdout)
+    except BrokenPipeError:
+        # The reader went away (``regrasp ... | head``): not an error of ours. Point stdout at
+        # devnull so that the interpreter's final flush does not raise again.
+        sys.stdout = open(os.devnull, "w")  # noqa: SIM115
+        return 0
+    except (EstimatorError, PlanningError, OSError) as exc:
+        sys.stderr.write(f"regrasp {args.command}: error: {exc}\n")
+        return 2

@@ -1,0 +1,84 @@
+"""``regrasp estimate LOG``: the object pose from a log of measured jaw poses."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from typing import IO
+
+import numpy as np
+
+import estimator
+from estimator import PoseEstimate, se3
+from sim.cli.serialize import estimate_to_dict, to_jsonable
+
+__all__ = ["add_parser", "format_estimate", "run"]
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    """Register the ``estimate`` subcommand."""
+    p = sub.add_parser(
+        "estimate",
+        help="estimate the object pose from a log file of measured jaw poses",
+        description="Read a regrasp log (docs/log_format.md) and print the estimated object "
+        "pose in the log's reference frame, its uncertainty and per-grasp diagnostics.",
+    )
+    p.add_argument("log", help="path of the JSON log (format bimanual-regrasp-log, version 1)")
+    p.add_argument("--method", default="gtsam",
+                   help="estimator: paper, exact, gtsam, casadi, or 'all' (default: gtsam)")
+    p.add_argument("--robust", default=None,
+                   help="robust kernel for gtsam: huber, cauchy, tukey or gnc")
+    p.add_argument("--json", action="store_true", help="print JSON instead of text")
+    p.set_defaults(run=run)
+
+
+def format_estimate(est: PoseEstimate, T_true: np.ndarray | None = None) -> str:
+    """Human-readable summary of one estimate (mm and deg)."""
+    T = est.T_ref_object
+    p = T[:3, 3] * 1e3
+    r = np.degrees(se3.log(T)[:3])
+    lines = [
+        f"method {est.method}",
+        f"  position  [{p[0]:10.4f} {p[1]:10.4f} {p[2]:10.4f}] mm",
+        f"  rotvec    [{r[0]:10.4f} {r[1]:10.4f} {r[2]:10.4f}] deg",
+    ]
+    if est.covariance is not None:
+        std = np.sqrt(np.diag(est.covariance))
+        lines.append("  1-sigma   rotation [" + " ".join(f"{math.degrees(s):.4f}" for s in std[:3])
+                     + "] deg, translation [" + " ".join(f"{s * 1e3:.4f}" for s in std[3:])
+                     + "] mm (body frame)")
+    lines.append("  chi2 per grasp  " + " ".join(f"{c:.3g}" for c in est.chi2))
+    diag = est.info.get("diagnostics")
+    if diag is not None:
+        lines.append(f"  condition number {diag.condition_number:.3g}, total chi2 "
+                     f"{diag.total_chi2:.3g} ({diag.total_dof} dof, p = {diag.total_p_value:.3g})")
+        if diag.flagged:
+            lines.append(f"  FLAGGED grasps (likely slipped): {list(diag.flagged)}")
+        if diag.unobservable:
+            lines.append("  unobservable: " + "; ".join(diag.unobservable))
+    if T_true is not None:
+        err = estimate_to_dict(est, T_true)["error"]
+        lines.append(f"  error vs truth {err['position_m'] * 1e3:.4f} mm, "
+                     f"{math.degrees(err['rotation_rad']):.4f} deg")
+    return "\n".join(lines)
+
+
+def run(args: argparse.Namespace, out: IO[str]) -> int:
+    """Run the subcommand; returns the exit code."""
+    log = estimator.load_log(args.log)
+    methods = list(estimator.METHODS) if args.method == "all" else [args.method]
+    options = {"robust": args.robust} if args.robust else {}
+    results = []
+    for method in methods:
+        kwargs = options if method == "gtsam" else {}
+        results.append(estimator.estimate(log.observations, method=method, **kwargs))
+    if args.json:
+        doc = {"log": str(args.log), "grasps": len(log.observations),
+               "estimates": [estimate_to_dict(e, log.T_ref_object_true) for e in results]}
+        out.write(json.dumps(to_jsonable(doc), indent=1) + "\n")
+    else:
+        out.write(f"{args.log}: {len(log.observations)} grasps\n")
+        for est in results:
+            out.write(format_estimate(est, log.T_ref_object_true) + "\n")
+    return 0

@@ -1,0 +1,134 @@
+"""``regrasp plan``: grasps, groups, ranked triplets and a two-arm handover plan for a mesh."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from typing import IO, Any
+
+import numpy as np
+import trimesh
+
+import estimator
+import planning
+from planning.dual_arm import DualArmCell, yaw_pose
+from planning.handover import RegraspPlan, plan_handover
+from planning.paper_grasps import PAPER_OBJECTS
+from planning.plan_visual import export_plan_glb
+from sim.cli.common import out_dir
+from sim.cli.serialize import to_jsonable
+
+__all__ = ["add_parser", "plan_summary", "run", "table_pose"]
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    """Register the ``plan`` subcommand."""
+    p = sub.add_parser(
+        "plan",
+        help="plan antipodal grasps, grasp triplets and a two-arm handover for an object",
+        description="Plan flat-pad antipodal grasps on a mesh (a built-in object or your "
+        "STL/OBJ/PLY in metres), group them by jaw axis, rank triplets by eq. (1) (or by the "
+        "predicted information), and search a two-arm UR3e handover plan from a table "
+        "placement. Writes plan.json, grasps.glb, grasps.png and plan.glb.",
+    )
+    src = p.add_mutually_exclusive_group()
+    src.add_argument("--object", choices=PAPER_OBJECTS, default="l_bar")
+    src.add_argument("--mesh", default=None, help="path of a mesh file (metres unless --scale)")
+    p.add_argument("--scale", type=float, default=None,
+                   help="scale the mesh by this factor (0.001 for a mesh in millimetres)")
+    p.add_argument("--rank", choices=("eq1", "information"), default="eq1",
+                   help="order triplets by eq. (1) or by predicted log-det information")
+    p.add_argument("--yaw-deg", type=float, default=None,
+                   help="yaw of the object on the table (default: random from --seed)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", default="out/plan", help="output directory")
+    p.add_argument("--no-handover", action="store_true", help="stop after the triplets")
+    p.set_defaults(run=run)
+
+
+def table_pose(mesh: trimesh.Trimesh, cell: DualArmCell, yaw: float,
+               *, builtin: bool) -> np.ndarray:
+    """``(4, 4)`` object pose on the table at the cell's pick area (world frame, metres).
+
+    Built-in objects stand as in their own frame (the frame's ``z = 0`` face on the table); a
+    user's mesh rests on its most probable stable pose (``trimesh.Trimesh.compute_stable_poses``).
+    """
+    T_rest = np.eye(4)
+    if not builtin:
+        poses, _ = mesh.compute_stable_poses()
+        T_rest = poses[0]
+    x, y, _ = cell.pick_center
+    return yaw_pose(x, y, cell.table_top_z, yaw) @ T_rest
+
+
+def plan_summary(
+    groups: list[planning.GraspGroup], triplets: list[planning.Triplet],
+    plan: RegraspPlan | None, n_grasps: int,
+) -> dict[str, Any]:
+    """JSON-ready description of a planning run (metres, radians)."""
+    doc: dict[str, Any] = {
+        "grasps": n_grasps,
+        "groups": [{"axis": g.axis, "grasps": len(g.grasps)} for g in groups],
+        "triplets": [
+            {"groups": [groups.index(g) for g in t.groups], "score": t.score,
+             "information": t.information}
+            for t in triplets[:20]
+        ],
+    }
+    if plan is not None:
+        doc["plan"] = {
+            "T_world_object_table": plan.T_world_object_table,
+            "group_order": plan.group_order,
+            "planning_time_s": plan.planning_time,
+            "expansions": plan.expansions,
+            "steps": [
+                {"arm": s.arm, "holder": s.holder, "T_object_grasp": s.grasp.T_object_grasp,
+                 "width": s.grasp.width, "T_world_object": s.T_world_object,
+                 "q_approach": s.q_approach, "q_grasp": s.q_grasp, "q_retreat": s.q_retreat,
+                 "q_holder": s.q_holder}
+                for s in plan.steps
+            ],
+        }
+    return to_jsonable(doc)
+
+
+def run(args: argparse.Namespace, out: IO[str]) -> int:
+    """Run the subcommand; returns the exit code."""
+    rng = np.random.default_rng(args.seed)
+    builtin = args.mesh is None
+    if builtin:
+        mesh = planning.l_bar() if args.object == "l_bar" else planning.diamond_l()
+    else:
+        mesh = planning.load_mesh(args.mesh, scale=args.scale)
+    gripper = planning.HandE()
+    grasps = planning.plan_grasps(mesh, gripper, rng)
+    groups = planning.group_by_axis(grasps)
+    information = estimator.triplet_information if args.rank == "information" else None
+    triplets = planning.rank_triplets(groups, information=information)
+    directory = out_dir(args.out)
+    files = [
+        planning.export_grasps_glb(directory / "grasps.glb", mesh, groups, triplet=triplets[0]),
+        planning.plot_grasps_png(directory / "grasps.png", mesh, groups, triplet=triplets[0]),
+    ]
+    plan = None
+    if not args.no_handover:
+        cell = DualArmCell()
+        yaw = math.radians(args.yaw_deg) if args.yaw_deg is not None else rng.uniform(-np.pi,
+                                                                                     np.pi)
+        plan = plan_handover(triplets, mesh, table_pose(mesh, cell, yaw, builtin=builtin), cell,
+                             rng)
+        files.append(export_plan_glb(plan, cell, mesh, directory / "plan.glb"))
+    summary = plan_summary(groups, triplets, plan, len(grasps))
+    (directory / "plan.json").write_text(json.dumps(summary, indent=1) + "\n")
+    files.insert(0, directory / "plan.json")
+    out.write(f"{len(grasps)} grasps in {len(groups)} groups; {len(triplets)} triplets, best "
+              f"score {triplets[0].score:.4f}\n")
+    for i, g in enumerate(groups):
+        out.write(f"  group {i}: axis {np.round(g.axis, 4).tolist()}, {len(g.grasps)} grasps\n")
+    if plan is not None:
+        out.write(f"handover plan: groups {list(plan.group_order)}, arms "
+                  f"{[s.arm for s in plan.steps]}, found in {plan.planning_time:.2f} s "
+                  f"({plan.expansions} nodes)\n")
+    out.write("wrote " + ", ".join(map(str, files)) + "\n")
+    return 0

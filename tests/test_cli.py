@@ -1,0 +1,134 @@
+"""Every ``regrasp`` subcommand runs on built-in data and its output is checked."""
+
+import io
+import json
+import math
+
+import numpy as np
+import pytest
+from conftest import pose_error
+
+import estimator
+from planning.paper_grasps import paper_grasps
+from sim.cli import main
+from sim.kinematic import simulate_grasps
+
+
+def _run(capsys, *argv):
+    code = main(list(argv))
+    captured = capsys.readouterr()
+    return code, captured.out, captured.err
+
+
+@pytest.fixture
+def log_path(tmp_path, rng):
+    trial = simulate_grasps(paper_grasps("diamond_l"), rng)
+    path = tmp_path / "log.json"
+    estimator.dump_log(path, trial.observations, T_ref_object_true=trial.T_ref_object_true)
+    return path, trial
+
+
+def test_estimate_json_equals_the_python_api(capsys, log_path):
+    path, trial = log_path
+    for method in ("exact", "gtsam"):
+        code, out, _ = _run(capsys, "estimate", str(path), "--method", method, "--json")
+        assert code == 0
+        doc = json.loads(out)
+        (est,) = doc["estimates"]
+        api = estimator.estimate(trial.observations, method=method)
+        np.testing.assert_array_equal(np.array(est["T_ref_object"]), api.T_ref_object)
+        dp, dr = pose_error(trial.T_ref_object_true, api.T_ref_object)
+        assert est["error"]["position_m"] == pytest.approx(dp, abs=1e-15)
+        assert dp < 2e-3 and dr < math.radians(1.0)
+    assert np.array(est["covariance"]).shape == (6, 6)
+
+
+def test_estimate_text_lists_every_method(capsys, log_path):
+    code, out, _ = _run(capsys, "estimate", str(log_path[0]), "--method", "all")
+    assert code == 0
+    for method in estimator.METHODS:
+        assert f"method {method}" in out
+    assert out.count("error vs truth") == len(estimator.METHODS)
+
+
+def test_bad_log_is_one_line_on_stderr_with_exit_2(capsys, tmp_path):
+    bad = tmp_path / "bad.json"
+    bad.write_text('{"format": "bimanual-regrasp-log", "version": 1, "frame": "ref",\n'
+                   ' "grasps": [{"T_object_grasp": [[1,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,1]]}]}')
+    code, out, err = _run(capsys, "estimate", str(bad))
+    assert code == 2 and out == ""
+    assert "grasps[0] (line 2): missing field 'T_ref_grasp'" in err
+    assert "Traceback" not in err
+
+
+def test_compare_on_simulated_trials_is_near_the_bound(capsys):
+    code, out, _ = _run(capsys, "compare", "--trials", "50", "--workers", "0", "--json")
+    assert code == 0
+    doc = json.loads(out)
+    stats = {m["method"]: m for m in doc["stats"]}
+    assert set(stats) == set(estimator.METHODS)
+    for method in ("exact", "gtsam", "casadi"):
+        assert 0.7 < stats[method]["ratio_position"] < 1.3
+        assert stats[method]["n_ok"] == 50
+
+
+def test_compare_on_a_log(capsys, log_path):
+    code, out, _ = _run(capsys, "compare", "--log", str(log_path[0]), "--json")
+    assert code == 0
+    assert [e["method"] for e in json.loads(out)] == list(estimator.METHODS)
+
+
+def test_sweep_writes_the_table_and_figures(capsys, tmp_path):
+    code, out, _ = _run(capsys, "sweep", "--trials", "10", "--sweep-trials", "5", "--workers",
+                        "0", "--out", str(tmp_path))
+    assert code == 0
+    assert "Noise sweep" in (tmp_path / "table.txt").read_text()
+    pngs = sorted(p.name for p in tmp_path.glob("*.png"))
+    assert len(pngs) == 4
+    for p in tmp_path.glob("*.png"):
+        assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_plan_writes_grasps_triplets_and_a_checked_handover(capsys, tmp_path):
+    code, out, _ = _run(capsys, "plan", "--object", "l_bar", "--seed", "1", "--out", str(tmp_path))
+    assert code == 0
+    doc = json.loads((tmp_path / "plan.json").read_text())
+    assert len(doc["groups"]) == 3 and doc["triplets"][0]["score"] == pytest.approx(0.0, abs=1e-9)
+    from planning.dual_arm import DualArmCell
+
+    cell = DualArmCell()
+    for step in doc["plan"]["steps"]:
+        T_expected = np.array(step["T_world_object"]) @ np.array(step["T_object_grasp"])
+        T_fk = cell.fk_tcp(step["arm"], np.array(step["q_grasp"]))
+        np.testing.assert_allclose(T_fk, T_expected, atol=1e-9)
+    import trimesh
+
+    for name in ("grasps.glb", "plan.glb"):
+        assert len(trimesh.load(tmp_path / name).geometry) > 3
+
+
+def test_plan_rejects_a_millimetre_mesh_clearly(capsys, tmp_path):
+    import trimesh
+
+    path = tmp_path / "box_mm.stl"
+    trimesh.creation.box([200.0, 25.0, 25.0]).export(path)
+    code, _, err = _run(capsys, "plan", "--mesh", str(path), "--out", str(tmp_path))
+    assert code == 2
+    assert "millimetres" in err and "scale" in err
+
+
+def test_help_of_every_subcommand(capsys):
+    for cmd in ("plan", "estimate", "compare", "sweep"):
+        with pytest.raises(SystemExit) as info:
+            main([cmd, "--help"])
+        assert info.value.code == 0
+        assert "--" in capsys.readouterr().out
+
+
+def test_broken_pipe_is_not_an_error(monkeypatch, log_path):
+    class Closed(io.StringIO):
+        def write(self, s):
+            raise BrokenPipeError
+
+    monkeypatch.setattr("sys.stdout", Closed())
+    assert main(["estimate", str(log_path[0])]) == 0
