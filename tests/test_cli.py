@@ -81,7 +81,7 @@ def test_compare_on_a_log(capsys, log_path):
 def test_sweep_writes_the_table_and_figures(capsys, tmp_path):
     code, out, _ = _run(capsys, "sweep", "--trials", "10", "--sweep-trials", "5", "--workers",
                         "0", "--out", str(tmp_path))
-    assert code == 0
+    assert code == 0 and "table.txt" in out
     assert "Noise sweep" in (tmp_path / "table.txt").read_text()
     pngs = sorted(p.name for p in tmp_path.glob("*.png"))
     assert len(pngs) == 4
@@ -90,8 +90,9 @@ def test_sweep_writes_the_table_and_figures(capsys, tmp_path):
 
 
 def test_plan_writes_grasps_triplets_and_a_checked_handover(capsys, tmp_path):
-    code, out, _ = _run(capsys, "plan", "--object", "l_bar", "--seed", "1", "--out", str(tmp_path))
-    assert code == 0
+    code, out, _ = _run(capsys, "plan", "--object", "l_bar", "--seed", "1",
+                        "--out", str(tmp_path))
+    assert code == 0 and "3 groups" in out
     doc = json.loads((tmp_path / "plan.json").read_text())
     assert len(doc["groups"]) == 3 and doc["triplets"][0]["score"] == pytest.approx(0.0, abs=1e-9)
     from planning.dual_arm import DualArmCell

@@ -46,7 +46,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except BrokenPipeError:
         # The reader went away (``regrasp ... | head``): not an error of ours. Point stdout at
         # devnull so that the interpreter's final flush does not raise again.
-        sys.stdout = open(os.devnull, "w")  # noqa: SIM115
+        sys.stdout = open(os.devnull, "w")
         return 0
     except (EstimatorError, PlanningError, OSError) as exc:
         sys.stderr.write(f"regrasp {args.command}: error: {exc}\n")
