@@ -1,0 +1,126 @@
+import math
+import os
+
+# The GL back end is read when mujoco is first imported; egl works headless.
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+import estimator
+from planning.dual_arm import DualArmCell
+from planning.objects import l_bar
+from sim.episode import Outcome, plan_episode, run_episode
+
+SEED = 1
+# A shorter episode than the default: faster joints, shorter settling.
+FAST = {"joint_speed": 2.5, "settle_time": 0.1, "min_motion_time": 0.2}
+
+
+@pytest.fixture(scope="module")
+def plan():
+    return plan_episode(l_bar(), DualArmCell(), np.random.default_rng(SEED))
+
+
+@pytest.fixture(scope="module")
+def admittance_run(plan):
+    return run_episode("l_bar", seed=SEED, plan=plan, **FAST)
+
+
+def _error(T_true, T_est):
+    E = np.linalg.inv(T_true) @ T_est
+    return float(np.linalg.norm(E[:3, 3])), float(Rotation.from_matrix(E[:3, :3]).magnitude())
+
+
+def test_l_bar_episode_succeeds_and_exact_estimate_matches_truth(admittance_run):
+    r = admittance_run
+    assert r.outcome is Outcome.SUCCESS, r.message
+    assert len(r.observations) == 3
+    assert set(r.estimates) == set(estimator.METHODS)
+    dp, dr = _error(r.T_ref_object_true, r.estimates["exact"].T_ref_object)
+    assert dp < 0.2e-3 and dr < math.radians(0.1), (dp * 1e3, math.degrees(dr))
+
+
+def test_measured_jaw_poses_come_from_encoders_and_match_mujoco(admittance_run):
+    for g in admittance_run.grasps:
+        assert np.abs(g.T_world_grasp - g.T_world_grasp_true).max() < 1e-9
+        assert g.converged
+
+
+def test_observations_are_chained_in_the_first_jaw_frame(admittance_run):
+    r = admittance_run
+    obs = r.observations
+    np.testing.assert_allclose(obs[0].T_ref_grasp, np.eye(4))
+    g1, g2 = r.grasps[0], r.grasps[1]
+    expected = np.linalg.inv(g2.T_world_holder) @ g2.T_world_grasp
+    np.testing.assert_allclose(obs[1].T_ref_grasp, expected, atol=1e-12)
+    # The truth is consistent with the pinned grasp-1 relation: jaw 1 holds the object.
+    e = estimator.grasp_error(r.T_ref_object_true, obs[0])
+    assert np.abs(e[list(estimator.PINNED)]).max() < 5e-4
+    assert g1.mode == "position" and g2.mode == "admittance"
+
+
+def test_same_seed_gives_the_same_result(plan, admittance_run):
+    again = run_episode("l_bar", seed=SEED, plan=plan, **FAST)
+    assert again.outcome is admittance_run.outcome
+    for a, b in zip(again.observations, admittance_run.observations, strict=True):
+        np.testing.assert_array_equal(a.T_ref_grasp, b.T_ref_grasp)
+    np.testing.assert_array_equal(again.T_ref_object_true, admittance_run.T_ref_object_true)
+
+
+def test_admittance_disturbs_the_held_object_less_than_position_control(plan, admittance_run):
+    stiff = run_episode("l_bar", seed=SEED, plan=plan, admittance=False, **FAST)
+    # Same plan, same placement: only the receiving hand's control differs.
+    adm3, pos3 = admittance_run.grasps[2], stiff.grasps[2]
+    assert pos3.holder_disturbance[0] > 3 * adm3.holder_disturbance[0]
+    assert pos3.holder_disturbance[1] > 3 * adm3.holder_disturbance[1]
+    assert pos3.peak_force > 1.5 * adm3.peak_force
+    # The push moves the object in the holding hand, which corrupts the chained grasp 3.
+    assert stiff.slip[0] > 10 * admittance_run.slip[0]
+    if stiff.outcome is Outcome.SUCCESS:
+        err_stiff = _error(stiff.T_ref_object_true, stiff.estimates["exact"].T_ref_object)
+        err_adm = _error(admittance_run.T_ref_object_true,
+                         admittance_run.estimates["exact"].T_ref_object)
+        assert err_stiff[0] > err_adm[0] and err_stiff[1] > err_adm[1]
+    else:
+        assert stiff.outcome is Outcome.SLIPPED
+
+
+def test_too_low_friction_is_reported_as_a_failure(plan):
+    from sim.mujoco_scene import ContactSettings
+
+    slippery = ContactSettings(friction=(0.02, 1e-4, 1e-6), object_friction=(0.02, 1e-4, 1e-6))
+    r = run_episode("l_bar", seed=SEED, plan=plan, contact=slippery, **FAST)
+    assert r.outcome in (Outcome.DROPPED, Outcome.SLIPPED)
+    assert r.estimates == {}
+    assert r.message
+
+
+def test_bad_object_is_rejected():
+    from sim.errors import SimConfigError
+
+    with pytest.raises(SimConfigError, match="obj"):
+        run_episode("cube")
+
+
+def test_render_video_and_wrench_plot(plan, admittance_run, tmp_path):
+    from sim.render import FrameRecorder, gl_available, plot_wrenches, save_video
+
+    png = plot_wrenches(admittance_run, tmp_path / "wrench.png")
+    assert png.stat().st_size > 1000
+    if not gl_available():
+        pytest.skip("no offscreen GL back end (set MUJOCO_GL=egl or osmesa)")
+    rec = FrameRecorder(fps=4, width=160, height=120)
+    run_episode("l_bar", seed=SEED, plan=plan, on_step=rec, **FAST)
+    rec.close()
+    assert len(rec.frames) > 10
+    assert rec.frames[0].shape == (120, 160, 3) and rec.frames[0].std() > 1
+    gif = save_video(rec.frames, tmp_path / "episode.gif", fps=4)
+    assert gif.stat().st_size > 1000
+    try:
+        import imageio_ffmpeg  # noqa: F401
+    except ImportError:
+        return
+    mp4 = save_video(rec.frames, tmp_path / "episode.mp4", fps=4)
+    assert mp4.stat().st_size > 1000

@@ -1,0 +1,155 @@
+import dataclasses
+
+import mujoco
+import numpy as np
+import pytest
+import trimesh
+from scipy.spatial.transform import Rotation
+
+from planning.dual_arm import DualArmCell
+from planning.objects import diamond_l, l_bar
+from planning.paper_grasps import paper_grasps
+from planning.ur_kinematics import URKinematics
+from sim.controller import JointServo, external_wrench
+from sim.convex import convex_parts
+from sim.errors import SceneError
+from sim.mujoco_scene import (
+    ContactSettings,
+    SceneIndex,
+    body_pose,
+    cell_xml,
+    floating_hand_xml,
+    object_model,
+    site_pose,
+)
+
+
+@pytest.fixture(scope="module")
+def lbar_model():
+    return object_model(l_bar())
+
+
+@pytest.mark.parametrize("make", [l_bar, diamond_l])
+def test_builtin_objects_split_exactly_into_convex_parts(make):
+    mesh = make()
+    dec = convex_parts(mesh)
+    assert dec.exact
+    assert len(dec.parts) <= 3
+    assert sum(p.volume for p in dec.parts) == pytest.approx(mesh.volume, rel=1e-9)
+    for p in dec.parts:
+        assert p.is_watertight
+        assert p.convex_hull.volume == pytest.approx(p.volume, rel=1e-6)
+    # The union covers the notch correctly: points in the notch are outside every part.
+    notch = np.array([[0.0, -0.05, 0.06]])
+    assert not any(trimesh.convex.hull_points(p) is None or p.contains(notch)[0]
+                   for p in dec.parts)
+
+
+def test_l_bar_parts_are_the_two_boxes():
+    bounds = sorted(np.round(p.bounds, 6).tolist() for p in convex_parts(l_bar()).parts)
+    assert bounds == [[[-0.0125, -0.1125, 0.0], [0.0125, 0.0125, 0.025]],
+                      [[-0.0125, -0.0125, 0.025], [0.0125, 0.0125, 0.1]]]
+
+
+def test_smooth_mesh_falls_back_to_voxel_boxes():
+    torus = trimesh.creation.torus(0.05, 0.015)
+    dec = convex_parts(torus, pitch=0.004)
+    assert not dec.exact
+    assert sum(p.volume for p in dec.parts) == pytest.approx(torus.volume, rel=0.05)
+
+
+def test_open_mesh_is_rejected():
+    box = trimesh.creation.box()
+    box.faces = box.faces[:-1]
+    with pytest.raises(SceneError, match="watertight"):
+        convex_parts(box)
+
+
+def test_pinocchio_and_mujoco_forward_kinematics_agree(lbar_model):
+    cell = DualArmCell()
+    model = mujoco.MjModel.from_xml_string(cell_xml(lbar_model, np.eye(4), cell=cell))
+    data = mujoco.MjData(model)
+    kin = URKinematics(gripper=cell.gripper, params=cell.params)
+    rng = np.random.default_rng(3)
+    worst = 0.0
+    for _ in range(20):
+        for arm in cell.arms:
+            ix = SceneIndex.of(model, arm + "_")
+            q = rng.uniform(-np.pi, np.pi, size=6)
+            data.qpos[ix.qpos] = q
+            mujoco.mj_kinematics(model, data)
+            T_pin = cell.T_world_base[arm] @ kin.fk_pinocchio(q, frame="tcp")
+            worst = max(worst, float(np.max(np.abs(T_pin - site_pose(model, data,
+                                                                        ix.tcp_site)))))
+            assert np.allclose(cell.fk_tcp(arm, q), T_pin, atol=1e-12)
+    assert worst < 1e-9
+
+
+def test_scene_has_object_mass_and_coupled_fingers(lbar_model):
+    model = mujoco.MjModel.from_xml_string(cell_xml(lbar_model, np.eye(4)))
+    assert model.body("object").mass[0] == pytest.approx(2700 * 125e-6)
+    assert model.neq == 2
+    assert model.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC
+
+
+def test_gravity_compensated_wrench_is_zero_without_contact(lbar_model):
+    cell = DualArmCell()
+    T = np.eye(4)
+    T[:3, 3] = cell.pick_center
+    model = mujoco.MjModel.from_xml_string(cell_xml(lbar_model, T, cell=cell))
+    data = mujoco.MjData(model)
+    servos = {}
+    for arm in cell.arms:
+        ix = SceneIndex.of(model, arm + "_")
+        data.qpos[ix.qpos] = cell.q_home[arm]
+    mujoco.mj_forward(model, data)
+    for arm in cell.arms:
+        servos[arm] = JointServo(model, SceneIndex.of(model, arm + "_"))
+        servos[arm].q_target = cell.q_home[arm].copy()
+        servos[arm].tune(data)
+    for _ in range(500):
+        for s in servos.values():
+            s.apply(data)
+        mujoco.mj_step(model, data)
+    for arm in cell.arms:
+        ix = SceneIndex.of(model, arm + "_")
+        raw = data.sensordata[ix.force]
+        assert np.linalg.norm(raw) == pytest.approx(ix.hand_mass * 9.81, rel=1e-3)
+        assert np.abs(external_wrench(model, data, ix)).max() < 1e-3
+        assert np.abs(data.qpos[ix.qpos] - cell.q_home[arm]).max() < 1e-6
+
+
+def _hold_creep(obj, settings, seconds=1.0, grip=40.0):
+    """Object motion in a mocap hand over ``seconds`` after closing: (mm, deg)."""
+    T_og = paper_grasps("l_bar")[0]
+    model = mujoco.MjModel.from_xml_string(
+        floating_hand_xml(obj, np.eye(4), T_og, settings=settings))
+    data = mujoco.MjData(model)
+    ix = SceneIndex.of(model, "h_", arm=False)
+    body = model.body("object").id
+    data.qpos[ix.finger_qpos] = 0.02
+    n_close, n_hold = round(0.4 / settings.timestep), round(seconds / settings.timestep)
+    rel = []
+    for i in range(n_close + n_hold):
+        data.ctrl[ix.finger_ctrl] = -grip
+        mujoco.mj_step(model, data)
+        if i in (n_close - 1, n_close + n_hold - 1):
+            rel.append(np.linalg.inv(body_pose(data, ix.hand_body)) @ body_pose(data, body))
+    E = np.linalg.inv(rel[0]) @ rel[1]
+    return np.linalg.norm(E[:3, 3]) * 1e3, np.degrees(Rotation.from_matrix(E[:3, :3]).magnitude())
+
+
+def test_noslip_removes_the_creep_of_a_held_object(lbar_model):
+    chosen = ContactSettings()
+    creep_mm, creep_deg = _hold_creep(lbar_model, chosen)
+    assert creep_mm < 1e-3 and creep_deg < 1e-3
+    without = dataclasses.replace(chosen, noslip_iterations=0)
+    bad_mm, bad_deg = _hold_creep(lbar_model, without)
+    assert bad_mm > 0.02 and bad_deg > 0.01
+
+
+def test_bad_contact_settings_are_rejected():
+    with pytest.raises(SceneError, match="cone"):
+        ContactSettings(cone="round")
+    with pytest.raises(SceneError, match="condim"):
+        ContactSettings(pad_condim=5)
