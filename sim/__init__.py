@@ -1,7 +1,10 @@
-"""Simulation of bimanual regrasps: a kinematic conformance model and experiments.
+"""Simulation of bimanual regrasps: MuJoCo episodes, a kinematic conformance model, experiments.
 
-The kinematic model (:func:`simulate_grasps`) produces the observations a real execution would,
-with the truth beside them: the ground-truth generator for the estimator's tests and sweeps.
+:func:`run_episode` executes a planned three-grasp handover with two simulated UR3e arms in
+MuJoCo; the kinematic model (:func:`simulate_grasps`) produces the observations a real execution
+would, with the truth beside them, in microseconds: the ground-truth generator for the
+estimator's tests and sweeps. The MuJoCo names are imported on first use, so that ``import sim``
+does not load MuJoCo (whose GL back end is chosen at import through ``MUJOCO_GL``).
 """
 
 from sim.experiments import (
@@ -19,16 +22,32 @@ from sim.experiments import (
 )
 from sim.kinematic import KinematicConfig, KinematicTrial, free_part, simulate_grasps
 
+_EPISODE_NAMES = ("EpisodeConfig", "EpisodeResult", "GraspRecord", "Outcome", "run_episode")
+
+
+def __getattr__(name: str) -> object:
+    if name in _EPISODE_NAMES:
+        from sim import episode
+
+        return getattr(episode, name)
+    raise AttributeError(f"module 'sim' has no attribute {name!r}")
+
+
 __all__ = [
+    "EpisodeConfig",
+    "EpisodeResult",
+    "GraspRecord",
     "KinematicConfig",
     "KinematicTrial",
     "MethodStats",
     "MonteCarloConfig",
     "MonteCarloResult",
+    "Outcome",
     "Sweep",
     "format_table",
     "free_part",
     "run_comparison",
+    "run_episode",
     "run_monte_carlo",
     "simulate_grasps",
     "sweep_noise",

@@ -1,6 +1,9 @@
-"""The main demo: regrasp the paper's L bar (kinematic model) and compare every estimator.
+"""The main demo: regrasp the paper's L bar with two simulated arms and compare every estimator.
 
-Run ``python -m sim.demo`` (options: ``--object diamond_l``, ``--seed 3``, ``--noise-free``).
+``python -m sim.demo`` runs one MuJoCo episode (plan, pick by position control, two handovers
+under admittance, jaw poses from the joint encoders) and prints MuJoCo's true object pose next to
+every estimate. ``--kinematic`` uses the fast kinematic conformance model instead (with
+measurement noise unless ``--noise-free``). Options: ``--object diamond_l``, ``--seed 3``.
 """
 
 from __future__ import annotations
@@ -36,13 +39,37 @@ def _format_pose(T: np.ndarray) -> str:
             f"rotvec = [{r[0]:8.4f} {r[1]:8.4f} {r[2]:8.4f}] deg")
 
 
+def _mujoco(obj: str, seed: int) -> int:
+    from sim.episode import Outcome, run_episode
+
+    out = sys.stdout
+    out.write(f"MuJoCo episode: object {obj}, seed {seed} (two UR3e arms, Hand-E grippers)\n")
+    result = run_episode(obj, seed=seed)
+    out.write(f"outcome {result.outcome.name}{': ' + result.message if result.message else ''}; "
+              f"simulated {result.sim_time:.1f} s in {result.wall_time:.1f} s\n")
+    if result.outcome is not Outcome.SUCCESS:
+        return 3
+    T_true = result.T_ref_object_true
+    out.write(f"{'truth':>8}  {_format_pose(T_true)}\n")
+    for method, est in result.estimates.items():
+        dp, dr = pose_difference(T_true, est.T_ref_object)
+        out.write(f"{method:>8}  {_format_pose(est.T_ref_object)}   "
+                  f"error {dp * 1e3:.4f} mm {math.degrees(dr):.4f} deg\n")
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the demo and print truth vs estimates; returns the process exit code."""
     parser = argparse.ArgumentParser(prog="python -m sim.demo", description=__doc__)
     parser.add_argument("--object", choices=PAPER_OBJECTS, default="l_bar")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--noise-free", action="store_true", help="no measurement noise")
+    parser.add_argument("--kinematic", action="store_true",
+                        help="use the kinematic conformance model instead of MuJoCo")
+    parser.add_argument("--noise-free", action="store_true",
+                        help="kinematic model: no measurement noise")
     args = parser.parse_args(argv)
+    if not args.kinematic:
+        return _mujoco(args.object, args.seed)
 
     rng = np.random.default_rng(args.seed)
     config = KinematicConfig(

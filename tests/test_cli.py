@@ -133,3 +133,25 @@ def test_broken_pipe_is_not_an_error(monkeypatch, log_path):
 
     monkeypatch.setattr("sys.stdout", Closed())
     assert main(["estimate", str(log_path[0])]) == 0
+
+
+def test_simulate_then_estimate_gives_the_api_estimate(capsys, tmp_path):
+    code, out, _ = _run(capsys, "simulate", "--object", "l_bar", "--seed", "1", "--out",
+                        str(tmp_path), "--json")
+    assert code == 0
+    sim = json.loads(out)
+    assert sim["outcome"] == "SUCCESS"
+    log = tmp_path / "log.json"
+    assert (tmp_path / "wrench.png").exists()
+    code, out, _ = _run(capsys, "estimate", str(log), "--method", "all", "--json")
+    assert code == 0
+    from_log = {e["method"]: e for e in json.loads(out)["estimates"]}
+    for est in sim["estimates"]:
+        np.testing.assert_array_equal(est["T_ref_object"],
+                                      from_log[est["method"]]["T_ref_object"])
+    # ... and close to MuJoCo's truth (no sensor noise added in simulation).
+    err = from_log["gtsam"]["error"]
+    assert err["position_m"] < 0.2e-3 and err["rotation_rad"] < math.radians(0.1)
+    # The same log through the Python API.
+    api = estimator.estimate(estimator.load_log(log).observations, method="gtsam")
+    np.testing.assert_array_equal(api.T_ref_object, from_log["gtsam"]["T_ref_object"])

@@ -2,7 +2,8 @@
 
 Every subcommand that draws random numbers takes ``--seed``; every one that writes files takes
 ``--out``. Errors of the library (bad logs, degenerate grasps, unreachable plans) are printed as
-one line on standard error with exit code 2, never as a traceback.
+one line on standard error with exit code 2, never as a traceback; a simulated episode that ends
+in a named failure (dropped, slipped, ...) exits with code 3.
 """
 
 from __future__ import annotations
@@ -15,11 +16,11 @@ from collections.abc import Sequence
 
 from estimator import EstimatorError
 from planning import PlanningError
-from sim.cli import compare_cmd, estimate_cmd, plan_cmd, sweep_cmd
+from sim.cli import compare_cmd, estimate_cmd, plan_cmd, simulate_cmd, sweep_cmd
 
 __all__ = ["build_parser", "main"]
 
-SUBCOMMANDS = (plan_cmd, estimate_cmd, compare_cmd, sweep_cmd)
+SUBCOMMANDS = (plan_cmd, simulate_cmd, estimate_cmd, compare_cmd, sweep_cmd)
 
 
 def build_parser() -> argparse.ArgumentParser:
