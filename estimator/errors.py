@@ -7,6 +7,7 @@ __all__ = [
     "DegenerateGraspsError",
     "EstimatorError",
     "InvalidObservationError",
+    "InvalidOptionError",
     "InvalidPoseError",
     "InvalidPriorError",
     "UnknownMethodError",
@@ -45,6 +46,10 @@ class UnobservableError(DegenerateGraspsError):
     def __init__(self, message: str, directions: object = None) -> None:
         super().__init__(message)
         self.directions = directions
+
+
+class InvalidOptionError(EstimatorError):
+    """A keyword option of an estimator is out of its valid range (confidence, threshold...)."""
 
 
 class UnknownMethodError(EstimatorError):

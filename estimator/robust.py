@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import stats
 
-from estimator.errors import UnknownRobustKernelError
+from estimator.errors import InvalidOptionError, UnknownRobustKernelError
 
 __all__ = [
     "DEFAULT_THRESHOLD",
@@ -47,7 +47,7 @@ def check_robust(robust: object, threshold: object = None) -> tuple[str | None, 
 
     Raises:
         UnknownRobustKernelError: If ``robust`` is not ``None`` or one of :data:`ROBUST_KERNELS`.
-        ValueError: If ``threshold`` is not a positive finite number.
+        InvalidOptionError: If ``threshold`` is not a positive finite number.
     """
     if robust is not None and robust not in ROBUST_KERNELS:
         raise UnknownRobustKernelError(
@@ -56,7 +56,9 @@ def check_robust(robust: object, threshold: object = None) -> tuple[str | None, 
         )
     k = DEFAULT_THRESHOLD if threshold is None else threshold
     if isinstance(k, bool) or not isinstance(k, int | float) or not math.isfinite(k) or k <= 0:
-        raise ValueError(f"robust_threshold must be a positive finite number, got {threshold!r}")
+        raise InvalidOptionError(
+            f"robust_threshold must be a positive finite number, got {threshold!r}"
+        )
     return robust, float(k)  # type: ignore[return-value]
 
 

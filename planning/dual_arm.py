@@ -28,6 +28,7 @@ import coal
 import numpy as np
 import trimesh
 
+from planning.errors import ConfigError
 from planning.gripper import HandE
 from planning.robot_description import LINK_BODIES, UR3E, URParameters, link_capsules
 from planning.ur_kinematics import URKinematics, dh_link_frames
@@ -271,7 +272,7 @@ class DualArmCell:
         if T_world_object is None:
             return None
         if object_collider is None:
-            raise ValueError("object_collider is required with T_world_object")
+            raise ConfigError("object_collider is required with T_world_object")
         T_obj = _transform(T_world_object)
         center = T_world_object[:3, :3] @ object_collider.center + T_world_object[:3, 3]
         if not object_on_table and (center[2] - object_collider.radius <= self.table_top_z

@@ -14,6 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from planning.errors import ConfigError
+
 __all__ = ["Box", "HandE"]
 
 
@@ -71,18 +73,18 @@ class HandE:
                      "tcp_offset", "body_mass", "finger_mass", "max_force", "min_force"):
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0):
-                raise ValueError(f"HandE.{name} must be a positive finite number, got {value!r}")
+                raise ConfigError(f"HandE.{name} must be a positive finite number, got {value!r}")
         if len(self.body_size) != 3 or min(self.body_size) <= 0:
-            raise ValueError(
+            raise ConfigError(
                 f"HandE.body_size must be three positive sizes, got {self.body_size!r}"
             )
         if self.body_size[1] < self.stroke + 2 * self.finger_thickness:
-            raise ValueError(
+            raise ConfigError(
                 f"HandE.body_size[1]={self.body_size[1]} m cannot carry two fingers "
                 f"{self.finger_thickness} m thick at the full stroke {self.stroke} m"
             )
         if self.finger_length < self.pad_height:
-            raise ValueError(
+            raise ConfigError(
                 f"HandE.finger_length={self.finger_length} m is shorter than the pad "
                 f"({self.pad_height} m)"
             )
@@ -114,10 +116,10 @@ class HandE:
             Body and the two fingers as :class:`Box` values.
 
         Raises:
-            ValueError: If ``width`` is outside ``[0, stroke]``.
+            ConfigError: If ``width`` is outside ``[0, stroke]``.
         """
         if not (0.0 <= width <= self.stroke):
-            raise ValueError(f"width {width!r} m is outside the stroke [0, {self.stroke}] m")
+            raise ConfigError(f"width {width!r} m is outside the stroke [0, {self.stroke}] m")
         finger_half = np.array(
             [0.5 * self.pad_width, 0.5 * self.finger_thickness, 0.5 * self.finger_length]
         )

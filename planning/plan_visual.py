@@ -8,11 +8,12 @@ import numpy as np
 import trimesh
 
 from planning.dual_arm import DualArmCell
+from planning.errors import ConfigError
 from planning.handover import RegraspPlan
 from planning.robot_description import LINK_BODIES, link_capsules
 from planning.ur_kinematics import dh_link_frames
 
-__all__ = ["export_plan_glb", "plan_scene"]
+__all__ = ["export_plan_glb", "plan_scene", "plot_plan_png"]
 
 _COLORS = {"a": (40, 110, 200, 255), "b": (200, 90, 40, 255)}
 
@@ -58,7 +59,7 @@ def plan_scene(plan: RegraspPlan, cell: DualArmCell, mesh: trimesh.Trimesh, *,
         A scene in world coordinates (metres): table, object, both arms with their grippers.
     """
     if step not in (0, 1, 2):
-        raise ValueError(f"step must be 0, 1 or 2, got {step!r}")
+        raise ConfigError(f"step must be 0, 1 or 2, got {step!r}")
     s = plan.steps[step]
     scene = trimesh.Scene()
     table = trimesh.creation.box(extents=2.0 * np.asarray(cell.table_half_extents))
@@ -104,3 +105,61 @@ def export_plan_glb(plan: RegraspPlan, cell: DualArmCell, mesh: trimesh.Trimesh,
     path = Path(path)
     path.write_bytes(scene.export(file_type="glb"))
     return path
+
+
+def plot_plan_png(plan: RegraspPlan, cell: DualArmCell, mesh: trimesh.Trimesh,
+                  path: str | Path, *, dpi: int = 110) -> Path:
+    """Write the three grasp moments as a PNG figure (matplotlib, no display needed).
+
+    Each panel is the scene of :func:`plan_scene` for one grasp without the table (whose top is
+    the bottom of the axes), in world coordinates (mm), arm ``a`` blue, arm ``b`` orange, the
+    object green.
+
+    Args:
+        plan: The plan.
+        cell: The cell.
+        mesh: Object mesh, metres, object frame.
+        path: Output ``.png`` file.
+        dpi: Resolution.
+
+    Returns:
+        The path written.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+    fig = plt.figure(figsize=(15, 5.2))
+    for step in range(3):
+        ax = fig.add_subplot(1, 3, step + 1, projection="3d")
+        scene = plan_scene(plan, cell, mesh, step=step)
+        # One collection, so that matplotlib depth-sorts every polygon against every other.
+        tris, colors = [], []
+        for name, geom in scene.geometry.items():
+            if name == "table":
+                continue  # a 1 m slab hides everything behind it in matplotlib's sorting
+            T, _ = scene.graph[name]
+            tris.append(trimesh.transform_points(geom.vertices, T)[geom.faces] * 1e3)
+            colors.append(np.asarray(geom.visual.face_colors, float) / 255.0)
+        tri = np.concatenate(tris)
+        ax.add_collection3d(Poly3DCollection(tri, facecolors=np.concatenate(colors),
+                                             linewidths=0))
+        lo, hi = tri.reshape(-1, 3).min(0), tri.reshape(-1, 3).max(0)
+        lo[2] = cell.table_top_z * 1e3
+        center, half = 0.5 * (lo + hi), 0.5 * float(np.max(hi - lo))
+        for setter, c in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), center, strict=True):
+            setter(c - half, c + half)
+        ax.set_box_aspect((1, 1, 1))
+        s = plan.steps[step]
+        holder = "table" if s.holder is None else f"arm {s.holder}"
+        ax.set_title(f"grasp {step + 1}: arm {s.arm} (object held by {holder})")
+        ax.set_xlabel("x (mm)")
+        ax.set_ylabel("y (mm)")
+        ax.set_zlabel("z (mm)")
+    fig.tight_layout()
+    out = Path(path)
+    fig.savefig(out, dpi=dpi)
+    plt.close(fig)
+    return out

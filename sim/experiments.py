@@ -36,6 +36,7 @@ import estimator
 from estimator import se3
 from estimator.information import information_matrix
 from planning.paper_grasps import PAPER_OBJECTS, jaw_frame, paper_grasps
+from sim.errors import SimConfigError
 from sim.kinematic import KinematicConfig, simulate_grasps
 
 __all__ = [
@@ -103,11 +104,11 @@ class MonteCarloConfig:
 
     def __post_init__(self) -> None:
         if self.n_trials < 1 or self.chunk_size < 1:
-            raise ValueError(
+            raise SimConfigError(
                 f"n_trials and chunk_size must be >= 1, got {self.n_trials}, {self.chunk_size}"
             )
         if self.noise_translation < 0 or self.noise_rotation < 0:
-            raise ValueError(
+            raise SimConfigError(
                 f"noise must be >= 0, got {self.noise_translation!r}, {self.noise_rotation!r}"
             )
 
@@ -195,7 +196,7 @@ def synthetic_grasps(alpha_deg: float = 90.0, *, fourth: bool = False) -> np.nda
         ValueError: ``alpha_deg`` outside ``(0, 90]``.
     """
     if not 0.0 < alpha_deg <= 90.0:
-        raise ValueError(f"alpha_deg must be in (0, 90], got {alpha_deg!r}")
+        raise SimConfigError(f"alpha_deg must be in (0, 90], got {alpha_deg!r}")
     a = math.radians(alpha_deg)
     grasps = [
         jaw_frame([0.0, -0.07, 0.0], [0.0, 0.0, 1.0], [-1.0, 0.0, 0.0]),
@@ -213,7 +214,7 @@ def resolve_grasps(obj: str | np.ndarray) -> np.ndarray:
         return paper_grasps(obj)
     grasps = np.asarray(obj, dtype=float)
     if grasps.ndim != 3 or grasps.shape[1:] != (4, 4):
-        raise ValueError(f"grasps must have shape (N, 4, 4), got {grasps.shape}")
+        raise SimConfigError(f"grasps must have shape (N, 4, 4), got {grasps.shape}")
     return grasps
 
 

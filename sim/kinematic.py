@@ -20,6 +20,7 @@ import numpy as np
 
 from estimator import GraspObservation, se3
 from estimator.measurement import PINNED
+from sim.errors import SimConfigError
 
 __all__ = ["KinematicConfig", "KinematicTrial", "free_part", "simulate_grasps"]
 
@@ -53,9 +54,9 @@ class KinematicConfig:
                      "noise_translation", "noise_rotation"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
-                raise ValueError(f"KinematicConfig.{name} must be >= 0, got {value!r}")
+                raise SimConfigError(f"KinematicConfig.{name} must be >= 0, got {value!r}")
         if not self.arms:
-            raise ValueError("KinematicConfig.arms must name at least one arm")
+            raise SimConfigError("KinematicConfig.arms must name at least one arm")
 
 
 @dataclass(frozen=True, eq=False)

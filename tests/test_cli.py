@@ -106,6 +106,8 @@ def test_plan_writes_grasps_triplets_and_a_checked_handover(capsys, tmp_path):
 
     for name in ("grasps.glb", "plan.glb"):
         assert len(trimesh.load(tmp_path / name).geometry) > 3
+    for name in ("grasps.png", "plan.png"):
+        assert (tmp_path / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 def test_plan_rejects_a_millimetre_mesh_clearly(capsys, tmp_path):

@@ -15,7 +15,7 @@ import planning
 from planning.dual_arm import DualArmCell, yaw_pose
 from planning.handover import RegraspPlan, plan_handover
 from planning.paper_grasps import PAPER_OBJECTS
-from planning.plan_visual import export_plan_glb
+from planning.plan_visual import export_plan_glb, plot_plan_png
 from sim.cli.common import out_dir
 from sim.cli.serialize import to_jsonable
 
@@ -30,7 +30,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         description="Plan flat-pad antipodal grasps on a mesh (a built-in object or your "
         "STL/OBJ/PLY in metres), group them by jaw axis, rank triplets by eq. (1) (or by the "
         "predicted information), and search a two-arm UR3e handover plan from a table "
-        "placement. Writes plan.json, grasps.glb, grasps.png and plan.glb.",
+        "placement. Writes plan.json, grasps.glb, grasps.png, plan.glb and plan.png.",
     )
     src = p.add_mutually_exclusive_group()
     src.add_argument("--object", choices=PAPER_OBJECTS, default="l_bar")
@@ -119,6 +119,7 @@ def run(args: argparse.Namespace, out: IO[str]) -> int:
         plan = plan_handover(triplets, mesh, table_pose(mesh, cell, yaw, builtin=builtin), cell,
                              rng)
         files.append(export_plan_glb(plan, cell, mesh, directory / "plan.glb"))
+        files.append(plot_plan_png(plan, cell, mesh, directory / "plan.png"))
     summary = plan_summary(groups, triplets, plan, len(grasps))
     (directory / "plan.json").write_text(json.dumps(summary, indent=1) + "\n")
     files.insert(0, directory / "plan.json")
