@@ -20,9 +20,14 @@ import casadi as ca
 import numpy as np
 
 from estimator import se3
-from estimator.diagnostics import DEFAULT_CONFIDENCE, RANK_TOL, diagnose, require_observable
+from estimator.diagnostics import (
+    DEFAULT_CONFIDENCE,
+    RANK_TOL,
+    _checked_observability,
+    _diagnose,
+)
 from estimator.errors import ConvergenceError
-from estimator.geometry import check_observations
+from estimator.geometry import check_observations, check_spanning
 from estimator.measurement import PINNED
 from estimator.problem import PosePrior, initial_pose, parse_prior, require_grasp_count
 from estimator.types import GraspObservation, PoseEstimate
@@ -123,8 +128,9 @@ def stacked_function(n: int) -> ca.Function:
             for k in range(n)
         )
     )
+    # Dense J: the zero-copy evaluation (_Evaluator) reads the outputs as dense column-major.
     return ca.Function(
-        f"grasp_residuals_{n}", [T, xi, T_og, T_rg, w], [r, ca.jacobian(r, xi)],
+        f"grasp_residuals_{n}", [T, xi, T_og, T_rg, w], [r, ca.densify(ca.jacobian(r, xi))],
         ["T", "xi", "T_og", "T_rg", "w"], ["r", "J"],
     )
 
@@ -136,39 +142,75 @@ def _pack(observations: Sequence[GraspObservation]) -> tuple[np.ndarray, ...]:
     return T_og, T_rg, w
 
 
-def _evaluate(
-    f: ca.Function, data: tuple[np.ndarray, ...], T: np.ndarray, prior: PosePrior | None
-) -> tuple[np.ndarray, np.ndarray]:
-    r, J = f(T, np.zeros(6), *data)
-    r, J = np.asarray(r).ravel(), np.asarray(J)
-    if prior is not None:
-        rp, Jp = prior.residual(T)
-        r, J = np.concatenate([r, rp]), np.vstack([J, Jp])
-    return r, J
+class _Evaluator:
+    """``stacked_function(n)`` on one set of grasps and an optional prior, at a pose ``T``.
+
+    CasADi's ordinary call converts every argument and result between numpy and ``DM`` (about
+    60 µs for three grasps, ten times the evaluation itself); a ``FunctionBuffer`` evaluates
+    on numpy memory in place. Arguments and results are dense column-major 1-D arrays kept
+    alive here as long as the buffer that points at them. One per estimate: not thread-safe.
+    """
+
+    def __init__(
+        self, f: ca.Function, observations: Sequence[GraspObservation], prior: PosePrior | None
+    ) -> None:
+        n = len(observations)
+        self._prior = prior
+        self._buffer, self._eval = f.buffer()
+        self._T = np.zeros(16)
+        self._args = [self._T, np.zeros(6), *(a.ravel(order="F") for a in _pack(observations))]
+        self._r = np.zeros(3 * n)
+        self._J = np.zeros(18 * n)
+        for i, a in enumerate(self._args):
+            self._buffer.set_arg(i, a)
+        self._buffer.set_res(0, self._r)
+        self._buffer.set_res(1, self._J)
+        self._T_view = self._T.reshape(4, 4, order="F")
+        self._J_view = self._J.reshape(3 * n, 6, order="F")
+
+    def __call__(self, T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Whitened residuals ``(3N [+6],)`` at ``T`` and their ``(3N [+6], 6)`` Jacobian."""
+        self._T_view[...] = T
+        self._eval()
+        r, J = self._r.copy(), self._J_view.copy()
+        if self._prior is not None:
+            rp, Jp = self._prior.residual(T)
+            r, J = np.concatenate([r, rp]), np.vstack([J, Jp])
+        return r, J
+
+
+#: Gauss-Newton steps below this (rad, m) are taken without a cost-decrease test: their decrease
+#: (the square of the step in sigmas) is below the rounding of the cost.
+_ROUNDING_STEP = 1e-8
 
 
 def _levenberg_marquardt(
-    f: ca.Function,
-    data: tuple[np.ndarray, ...],
-    T: np.ndarray,
-    prior: PosePrior | None,
-    max_iterations: int,
-    step_tol: float,
+    evaluate: _Evaluator, T: np.ndarray, max_iterations: int, step_tol: float
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
-    r, J = _evaluate(f, data, T, prior)
+    r, J = evaluate(T)
     cost = float(r @ r)
     lam = 1e-9
     for it in range(1, max_iterations + 1):
         A = J.T @ J
-        dx = -np.linalg.solve(A + lam * np.diag(np.diag(A)), J.T @ r)
-        if float(np.max(np.abs(dx))) < step_tol:
+        g = J.T @ r
+        # Convergence is judged on the undamped (Gauss-Newton) step: a damped step shrinks with
+        # the damping and would read "converged" wherever the damping has grown.
+        dx_gn = -np.linalg.solve(A, g)
+        if float(np.max(np.abs(dx_gn))) < step_tol:
             return T, r, J, it
+        dx = -np.linalg.solve(A + lam * np.diag(np.diag(A)), g)
         T_new = T @ se3.exp(dx)
-        r_new, J_new = _evaluate(f, data, T_new, prior)
+        r_new, J_new = evaluate(T_new)
         cost_new = float(r_new @ r_new)
         if cost_new <= cost:
             T, r, J, cost = T_new, r_new, J_new, cost_new
             lam = max(lam / 10, 1e-12)
+        elif float(np.max(np.abs(dx_gn))) < _ROUNDING_STEP:
+            # The cost decrease of so small a step is below its rounding: take the
+            # Gauss-Newton step, which is exact on the locally quadratic cost.
+            T = T @ se3.exp(dx_gn)
+            r, J = evaluate(T)
+            return T, r, J, it
         else:
             lam *= 10
     raise ConvergenceError(
@@ -186,6 +228,7 @@ def estimate_casadi(
     max_iterations: int = 50,
     step_tol: float = 1e-12,
     rank_tol: float = RANK_TOL,
+    min_angle_deg: float = 1.0,
 ) -> PoseEstimate:
     """Maximum-likelihood object pose by tangent-space Levenberg–Marquardt on CasADi functions.
 
@@ -203,10 +246,13 @@ def estimate_casadi(
         max_iterations: Iteration limit.
         step_tol: Converged when the largest step component is below this (rad, m).
         rank_tol: Relative singular value below which a direction counts as unobservable.
+        min_angle_deg: Without a prior, reject grasps whose axes are this close to parallel
+            (or to one plane), as :func:`estimator.check_spanning` does for the closed forms.
 
     Returns:
         The estimate, ``method="casadi"``, with covariance; ``info`` holds ``"diagnostics"``,
-        ``"iterations"`` and ``"solve_time"`` (s).
+        ``"iterations"``, ``"solve_time"`` (s, solve and covariance) and ``"timings"`` (wall
+        seconds of the phases ``"start"``, ``"solve"``, ``"covariance"``, ``"diagnostics"``).
 
     Raises:
         InvalidObservationError: If an item is not a :class:`estimator.GraspObservation`.
@@ -216,25 +262,41 @@ def estimate_casadi(
         UnobservableError: If a pose direction is unobservable, named in the message.
         ConvergenceError: If the solver hits ``max_iterations``.
     """
+    t_start = time.perf_counter()
     obs = check_observations(observations)
     pr = parse_prior(prior)
     require_grasp_count(obs, pr)
-    require_observable(obs, pr, rank_tol=rank_tol)
+    observability = _checked_observability(obs, pr, rank_tol)
+    if pr is None:
+        # Full rank is not enough: axes 0.01 deg apart are observable with metres of std.
+        check_spanning(obs, min_angle_deg=min_angle_deg)
     T0 = initial_pose(obs, initial, pr)
 
     t0 = time.perf_counter()
-    f = stacked_function(len(obs))
-    T, r, J, iterations = _levenberg_marquardt(f, _pack(obs), T0, pr, max_iterations, step_tol)
+    evaluate = _Evaluator(stacked_function(len(obs)), obs, pr)
+    T, r, J, iterations = _levenberg_marquardt(evaluate, T0, max_iterations, step_tol)
+    t_cov = time.perf_counter()
     covariance = np.linalg.inv(J.T @ J)
     covariance = 0.5 * (covariance + covariance.T)
-    solve_time = time.perf_counter() - t0
+    t_diag = time.perf_counter()
+    solve_time = t_diag - t0
 
-    diag = diagnose(
-        T, obs, prior=pr, confidence=confidence, rank_tol=rank_tol,
+    diag, _ = _diagnose(
+        T, obs, pr, confidence, rank_tol, observability, None,
         iterations=iterations, final_cost=0.5 * float(r @ r), solve_time=solve_time,
     )
     residuals = r[: 3 * len(obs)].reshape(-1, 3)
     return PoseEstimate(
         T, "casadi", residuals, covariance=covariance,
-        info={"diagnostics": diag, "iterations": iterations, "solve_time": solve_time},
+        info={
+            "diagnostics": diag,
+            "iterations": iterations,
+            "solve_time": solve_time,
+            "timings": {
+                "start": t0 - t_start,
+                "solve": t_cov - t0,
+                "covariance": t_diag - t_cov,
+                "diagnostics": time.perf_counter() - t_diag,
+            },
+        },
     )

@@ -43,6 +43,18 @@ def estimate_exact(
     Raises:
         DegenerateGraspsError: Fewer than three grasps, or axes that do not span 3-D.
     """
+    T = _exact_pose(observations, min_angle_deg=min_angle_deg)
+    return PoseEstimate(T, "exact", stacked_residuals(T, observations))
+
+
+def _exact_pose(
+    observations: Sequence[GraspObservation], *, min_angle_deg: float = 1.0
+) -> np.ndarray:
+    """The ``(4, 4)`` pose of :func:`estimate_exact` without its residuals (the optimisers' start).
+
+    Raises:
+        DegenerateGraspsError: As :func:`estimate_exact`.
+    """
     check_spanning(observations, min_angle_deg=min_angle_deg)
     a = np.array([o.axis_object for o in observations])
     b = np.array([o.axis_ref for o in observations])
@@ -57,8 +69,7 @@ def estimate_exact(
     )
     w_pos = np.array([1.0 / o.sigma_translation for o in observations])
     p, *_ = np.linalg.lstsq(n * w_pos[:, None], rhs * w_pos, rcond=None)
-    T = se3.make_pose(R, p)
-    return PoseEstimate(T, "exact", stacked_residuals(T, observations))
+    return se3.make_pose(R, p)
 
 
 def estimate_paper(

@@ -41,9 +41,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import special
 
-from estimator import se3
 from estimator.errors import UnobservableError
-from estimator.measurement import PINNED, grasp_residual
+from estimator.measurement import _PINNED, grasp_residual
 from estimator.problem import PosePrior
 from estimator.types import GraspObservation
 
@@ -138,13 +137,10 @@ def information_jacobian(
 
     ``J^T J`` is the Fisher information of the body perturbation ``[omega, v]`` of the pose.
     """
-    rows = []
-    for o in observations:
-        Ad = se3.adjoint(se3.inverse(o.T_object_grasp))
-        rows.append(-o.sqrt_information[:, None] * Ad[list(PINNED)])
-    if prior is not None:
-        rows.append(prior.whitener)
-    return np.vstack(rows)
+    w = np.array([o._sqrt_information for o in observations]).reshape(-1, 3)
+    Ad = np.array([o._adjoint_grasp_object for o in observations]).reshape(-1, 6, 6)
+    J0 = (-w[:, :, None] * Ad[:, _PINNED]).reshape(-1, 6)
+    return J0 if prior is None else np.vstack([J0, prior.whitener])
 
 
 def stacked_jacobian(
@@ -158,16 +154,16 @@ def stacked_jacobian(
         ``(3N [+6],) float`` residuals and their ``(3N [+6], 6)`` Jacobian with respect to the
         body perturbation ``T_ref_object @ exp(xi)``, ``xi = [omega, v]``.
     """
-    rs, Js = [], []
-    for o in observations:
-        r, J = grasp_residual(T_ref_object, o, jacobian=True)
-        rs.append(r)
-        Js.append(J)
+    n = len(observations)
+    m = 3 * n + (6 if prior is not None else 0)
+    r_all, J_all = np.empty(m), np.empty((m, 6))
+    for k, o in enumerate(observations):
+        r_all[3 * k : 3 * k + 3], J_all[3 * k : 3 * k + 3] = grasp_residual(
+            T_ref_object, o, jacobian=True
+        )
     if prior is not None:
-        r, J = prior.residual(T_ref_object)
-        rs.append(r)
-        Js.append(J)
-    return np.concatenate(rs), np.vstack(Js)
+        r_all[3 * n :], J_all[3 * n :] = prior.residual(T_ref_object)
+    return r_all, J_all
 
 
 def _axis_words(u: np.ndarray) -> str:
@@ -251,7 +247,23 @@ def require_observable(
         UnobservableError: Naming each unobservable direction in words; ``.directions`` holds
             them as ``(6, k)`` body twists.
     """
-    s, rank, N = _observability(information_jacobian(observations, prior), rank_tol)
+    _checked_observability(observations, prior, rank_tol)
+
+
+#: What :func:`_checked_observability` found: ``(J0, singular values, rank, null space)``.
+_Observability = tuple[np.ndarray, np.ndarray, int, np.ndarray]
+
+
+def _checked_observability(
+    observations: Sequence[GraspObservation], prior: PosePrior | None, rank_tol: float
+) -> _Observability:
+    """:func:`require_observable`, returning what it computed so that :func:`diagnose` need not.
+
+    Raises:
+        UnobservableError: As :func:`require_observable`.
+    """
+    J0 = information_jacobian(observations, prior)
+    s, rank, N = _observability(J0, rank_tol)
     if rank < 6:
         words = "; ".join(describe_twist(N[:, i]) for i in range(N.shape[1]))
         raise UnobservableError(
@@ -260,41 +272,53 @@ def require_observable(
             "add a grasp whose jaw axis breaks the degeneracy, or give a prior",
             directions=N,
         )
+    return J0, s, rank, N
 
 
 def _loo(r: np.ndarray, J: np.ndarray, A_prior: np.ndarray, active: np.ndarray) -> tuple:
-    """Leave-one-out statistics of the active grasps of a linearised fit."""
+    """Leave-one-out statistics of the active grasps of a linearised fit.
+
+    All grasps are handled at once as an ``(n, 3, 3)`` stack; inactive ones are zeroed after.
+    """
     n = len(active)
-    P = np.linalg.inv(J[np.repeat(active, 3)].T @ J[np.repeat(active, 3)] + A_prior)
-    T = np.zeros(n)
-    dof = np.zeros(n, dtype=int)
-    red = np.zeros((n, 3))
-    for k in np.flatnonzero(active):
-        Jk = J[3 * k : 3 * k + 3]
-        S = np.eye(3) - Jk @ P @ Jk.T
-        lam, U = np.linalg.eigh(0.5 * (S + S.T))
-        keep = lam > _REDUNDANCY_TOL
-        z = U[:, keep].T @ r[3 * k : 3 * k + 3]
-        T[k] = float(np.sum(z**2 / lam[keep]))
-        dof[k] = int(np.sum(keep))
-        red[k] = np.clip(np.diag(S), 0.0, 1.0)
+    every = bool(active.all())
+    Ja = J if every else J[np.repeat(active, 3)]
+    P = np.linalg.inv(Ja.T @ Ja + A_prior)
+    Jk = J.reshape(n, 3, 6)
+    S = np.eye(3) - Jk @ P @ Jk.transpose(0, 2, 1)
+    lam, U = np.linalg.eigh(0.5 * (S + S.transpose(0, 2, 1)))
+    keep = lam > _REDUNDANCY_TOL
+    if not every:
+        keep &= active[:, None]
+    # z_k = U_k^T r_k; components without redundancy (or inactive grasps) do not count.
+    z = (U.transpose(0, 2, 1) @ r.reshape(n, 3, 1))[..., 0]
+    T = np.where(keep, z**2 / np.where(keep, lam, 1.0), 0.0).sum(axis=1)
+    dof = keep.sum(axis=1)
+    # np.clip's dispatch costs more than the rest of this line.
+    red = np.minimum(np.maximum(np.diagonal(S, axis1=1, axis2=2), 0.0), 1.0)
+    if not every:
+        red[~active] = 0.0
     p = np.ones(n)
-    testable = active & (dof > 0)
+    testable = dof > 0
     p[testable] = special.chdtrc(dof[testable], T[testable])
     return T, dof, p, red
 
 
 def _snoop(
     r: np.ndarray, J: np.ndarray, J0: np.ndarray, A_prior: np.ndarray, g_prior: np.ndarray,
-    confidence: float, rank_tol: float,
+    confidence: float, rank_tol: float, first: tuple,
 ) -> tuple[int, ...]:
-    """Iterative data snooping on the linearised fit; returns the flagged grasps in order."""
+    """Iterative data snooping on the linearised fit; returns the flagged grasps in order.
+
+    ``first`` is :func:`_loo` of the full fit, which the caller has already computed.
+    """
     n = len(r) // 3
     active = np.ones(n, dtype=bool)
     flagged: list[int] = []
     r = r.copy()
+    loo = first
     while True:
-        _, dof, p, _ = _loo(r, J, A_prior, active)
+        _, dof, p, _ = loo
         testable = int(np.sum(active & (dof > 0)))
         p = np.where(active, p, 1.0)
         k = int(np.argmin(p))
@@ -312,6 +336,7 @@ def _snoop(
         delta = -np.linalg.solve(A, J[rows].T @ r[rows] + g_prior)
         r = r + J @ delta
         g_prior = g_prior + A_prior @ delta
+        loo = _loo(r, J, A_prior, active)
     return tuple(flagged)
 
 
@@ -347,12 +372,45 @@ def diagnose(
     Raises:
         ValueError: If ``confidence`` is not in ``(0, 1)``.
     """
+    J0 = information_jacobian(observations, prior)
+    observability = (J0, *_observability(J0, rank_tol))
+    return _diagnose(
+        T_ref_object, observations, prior, confidence, rank_tol, observability, None,
+        iterations=iterations, final_cost=final_cost, solve_time=solve_time,
+    )[0]
+
+
+def _diagnose(
+    T_ref_object: np.ndarray,
+    observations: Sequence[GraspObservation],
+    prior: PosePrior | None,
+    confidence: float,
+    rank_tol: float,
+    observability: _Observability,
+    linearisation: tuple[np.ndarray, np.ndarray] | None,
+    *,
+    iterations: int | None = None,
+    final_cost: float | None = None,
+    solve_time: float | None = None,
+) -> tuple[Diagnostics, np.ndarray]:
+    """:func:`diagnose` with the observability already computed (:func:`_checked_observability`).
+
+    ``linearisation`` is :func:`stacked_jacobian` at ``T_ref_object`` if the caller has it.
+
+    Returns:
+        The diagnostics, and the ``(N, 3)`` whitened grasp residuals at ``T_ref_object`` it
+        computed on the way (the estimators report them).
+
+    Raises:
+        ValueError: If ``confidence`` is not in ``(0, 1)``.
+    """
     if not 0.0 < confidence < 1.0:
         raise ValueError(f"confidence must be in (0, 1), got {confidence!r}")
     n = len(observations)
-    r_all, J_all = stacked_jacobian(T_ref_object, observations, prior)
-    J0 = information_jacobian(observations, prior)
-    s, rank, N = _observability(J0, rank_tol)
+    if linearisation is None:
+        linearisation = stacked_jacobian(T_ref_object, observations, prior)
+    r_all, J_all = linearisation
+    J0, s, rank, N = observability
     r, J = r_all[: 3 * n], J_all[: 3 * n]
     A_prior = np.zeros((6, 6))
     g_prior = np.zeros(6)
@@ -363,12 +421,13 @@ def diagnose(
     total_dof = len(r_all) - 6
     chi2 = np.sum(r.reshape(n, 3) ** 2, axis=1)
     if rank == 6:
-        T, dof, p, red = _loo(r, J, A_prior, np.ones(n, dtype=bool))
-        flagged = _snoop(r, J, J0, A_prior, g_prior, confidence, rank_tol)
+        loo = _loo(r, J, A_prior, np.ones(n, dtype=bool))
+        T, dof, p, red = loo
+        flagged = _snoop(r, J, J0, A_prior, g_prior, confidence, rank_tol, loo)
     else:
         T, dof, p, red = np.zeros(n), np.zeros(n, dtype=int), np.ones(n), np.zeros((n, 3))
         flagged = ()
-    return Diagnostics(
+    diagnostics = Diagnostics(
         singular_values=_frozen(s),
         condition_number=float(s[0] / s[5]) if rank == 6 else float("inf"),
         rank=rank,
@@ -388,3 +447,4 @@ def diagnose(
         final_cost=0.5 * total if final_cost is None else float(final_cost),
         solve_time=solve_time,
     )
+    return diagnostics, r.reshape(n, 3)

@@ -71,8 +71,11 @@ def check_spanning(
         )
     axes = np.array([o.axis_object for o in observations])
     if n == 3:
+        # axis_angle_deg of every pair at once (this check runs before every estimate).
+        norms = np.linalg.norm(axes, axis=1)
+        cos = np.abs(axes @ axes.T) / np.outer(norms, norms)
         for i, j in itertools.combinations(range(3), 2):
-            angle = axis_angle_deg(axes[i], axes[j])
+            angle = math.degrees(math.acos(min(1.0, float(cos[i, j]))))
             if angle < min_angle_deg:
                 raise DegenerateGraspsError(
                     f"jaw axes of grasps {i} and {j} are parallel: {angle:.4g} deg apart "

@@ -5,6 +5,13 @@ whitened residual of :func:`estimator.grasp_residual` with its analytic Jacobian
 model is ``noiseModel.Unit.Create(3)`` (or a robust kernel on top of it); an optional
 ``PriorFactorPose3``. Levenberg–Marquardt from the exact closed form, and the marginal
 covariance from ``gtsam.Marginals`` in GTSAM's body ``[omega, v]`` convention.
+
+Why not GTSAM's C++ factors: the grasp error can be written as a ``PriorFactorPose3`` with a
+rank-3 square-root information (``log(inv(X T_og) T_rg) = -Ad(inv(T_og)) log(inv(M) X)``,
+``M = T_rg inv(T_og)``), which makes the solve several times faster, but LM stops on the relative
+decrease of the cost, which resolves the optimum only to ~1e-8 in whitened residual (~1e-11 m):
+any change in the last bit of the error changes the iteration count and the answer at that
+level. The Python factor keeps the answer that of the shared residual, bit for bit.
 """
 
 from __future__ import annotations
@@ -16,15 +23,18 @@ from functools import partial
 import gtsam
 import numpy as np
 
+from estimator import se3
 from estimator.diagnostics import (
     DEFAULT_CONFIDENCE,
     RANK_TOL,
-    diagnose,
+    _checked_observability,
+    _diagnose,
     require_observable,
+    stacked_jacobian,
 )
 from estimator.errors import ConvergenceError, UnobservableError
-from estimator.geometry import check_observations
-from estimator.measurement import grasp_residual, stacked_residuals
+from estimator.geometry import check_observations, check_spanning
+from estimator.measurement import grasp_residual
 from estimator.problem import PosePrior, initial_pose, parse_prior, require_grasp_count
 from estimator.robust import check_robust, gnc_tls
 from estimator.types import GraspObservation, PoseEstimate
@@ -37,10 +47,14 @@ _KEY = gtsam.symbol("x", 0)
 def _grasp_error(
     obs: GraspObservation, scale: float, this: gtsam.CustomFactor, values: gtsam.Values, H: list
 ) -> np.ndarray:
-    T = values.atPose3(this.keys()[0]).matrix()
+    T = values.atPose3(_KEY).matrix()
     if H is None:
-        return scale * grasp_residual(T, obs)
+        r = grasp_residual(T, obs)
+        return r if scale == 1.0 else scale * r
     r, J = grasp_residual(T, obs, jacobian=True)
+    if scale == 1.0:  # x * 1.0 == x exactly: skip the copies
+        H[0] = J
+        return r
     H[0] = scale * J
     return scale * r
 
@@ -76,6 +90,37 @@ def _graph(
     return graph
 
 
+def _linearised(
+    graph: gtsam.NonlinearFactorGraph,
+    values: gtsam.Values,
+    n_grasps: int,
+    weights: np.ndarray | None,
+    r_all: np.ndarray,
+    J_all: np.ndarray,
+) -> gtsam.GaussianFactorGraph:
+    """``graph.linearize(values)`` of a least-squares :func:`_graph`, from ``r_all, J_all``.
+
+    ``r_all, J_all`` are :func:`estimator.diagnostics.stacked_jacobian` at ``values``, which the
+    diagnostics need anyway; the grasp factors would compute exactly these numbers again (the
+    covariance is bit for bit that of ``gtsam.Marginals(graph, values)``). Not for robust
+    kernels, which reweight the system inside GTSAM.
+    """
+    linear = gtsam.GaussianFactorGraph()
+    unit = gtsam.noiseModel.Unit.Create(3)
+    for k in range(n_grasps):
+        w = 1.0 if weights is None else float(weights[k])
+        if w <= 0.0:
+            continue
+        scale = np.sqrt(w)
+        r, J = r_all[3 * k : 3 * k + 3], J_all[3 * k : 3 * k + 3]
+        if scale != 1.0:
+            r, J = scale * r, scale * J
+        linear.add(gtsam.JacobianFactor(_KEY, J, -r, unit))
+    for i in range(linear.size(), graph.size()):  # the prior: linearised by GTSAM itself
+        linear.add(graph.at(i).linearize(values))
+    return linear
+
+
 def _optimise(
     graph: gtsam.NonlinearFactorGraph, T_start: np.ndarray, max_iterations: int
 ) -> tuple[np.ndarray, int, float]:
@@ -90,12 +135,14 @@ def _optimise(
     optimizer = gtsam.LevenbergMarquardtOptimizer(graph, values, params)
     result = optimizer.optimize()
     iterations = int(optimizer.iterations())
+    # The optimiser's error is graph.error(result), already evaluated: no Python factor calls.
+    cost = float(optimizer.error())
     if iterations >= max_iterations:
         raise ConvergenceError(
             f"Levenberg-Marquardt reached max_iterations={max_iterations} with cost "
-            f"{graph.error(result):.6g}; raise max_iterations or give a better initial pose"
+            f"{cost:.6g}; raise max_iterations or give a better initial pose"
         )
-    return result.atPose3(_KEY).matrix(), iterations, float(graph.error(result))
+    return result.atPose3(_KEY).matrix(), iterations, cost
 
 
 def _require_weighted_observable(
@@ -133,6 +180,7 @@ def estimate_gtsam(
     confidence: float = DEFAULT_CONFIDENCE,
     max_iterations: int = 100,
     rank_tol: float = RANK_TOL,
+    min_angle_deg: float = 1.0,
 ) -> PoseEstimate:
     """Maximum-likelihood object pose by Levenberg–Marquardt on a GTSAM factor graph.
 
@@ -156,11 +204,15 @@ def estimate_gtsam(
         confidence: Confidence of the slip tests in the diagnostics.
         max_iterations: LM iteration limit (per weighted solve for ``"gnc"``).
         rank_tol: Relative singular value below which a direction counts as unobservable.
+        min_angle_deg: Without a prior, reject grasps whose axes are this close to parallel
+            (or to one plane), as :func:`estimator.check_spanning` does for the closed forms.
 
     Returns:
         The estimate, ``method="gtsam"``, with the ``(6, 6)`` marginal covariance of the body
         ``[omega, v]``; ``info`` holds ``"diagnostics"`` (:class:`estimator.Diagnostics`),
-        ``"iterations"``, ``"solve_time"`` (s) and ``"robust"``; with ``robust="gnc"`` also
+        ``"iterations"``, ``"solve_time"`` (s, solve and covariance), ``"timings"`` (wall
+        seconds of the phases ``"start"``, ``"solve"``, ``"covariance"``, ``"diagnostics"``) and
+        ``"robust"``; with ``robust="gnc"`` also
         ``"weights"`` (``(N,)`` in ``[0, 1]``) and ``"rejected"`` (indices of weight-0 grasps).
 
     Raises:
@@ -173,12 +225,16 @@ def estimate_gtsam(
             named in the message; also if GNC rejects grasps until the rest cannot pin the pose.
         ConvergenceError: If LM hits ``max_iterations``.
     """
+    t_start = time.perf_counter()
     obs = check_observations(observations)
     pr = parse_prior(prior)
     robust, threshold = check_robust(robust, robust_threshold)
     require_grasp_count(obs, pr)
     # LM returns quietly on an indeterminate system and Marginals throws: check the rank first.
-    require_observable(obs, pr, rank_tol=rank_tol)
+    observability = _checked_observability(obs, pr, rank_tol)
+    if pr is None:
+        # Full rank is not enough: axes 0.01 deg apart are observable with metres of std.
+        check_spanning(obs, min_angle_deg=min_angle_deg)
     T0 = initial_pose(obs, initial, pr)
 
     t0 = time.perf_counter()
@@ -214,22 +270,42 @@ def estimate_gtsam(
         iterations += its
         if robust is not None:
             _require_weighted_observable(T, obs, pr, robust, threshold, rank_tol)
+    r_all, J_all = stacked_jacobian(T, obs, pr)
+    if robust is None:
+        # LM stops on the relative decrease of a quadratic cost, which cannot resolve the optimum
+        # below ~1e-6 of a sigma (the decrease is the square of that); one Gauss-Newton step on
+        # the Jacobian computed anyway for the covariance lands on it to machine precision.
+        step = -np.linalg.lstsq(J_all, r_all, rcond=None)[0]
+        T = T @ se3.exp(step)
+        r_all, J_all = stacked_jacobian(T, obs, pr)
+        cost = 0.5 * float(r_all @ r_all)
+        extra["polish_step"] = step
     values = gtsam.Values()
     values.insert(_KEY, gtsam.Pose3(T))
-    covariance = gtsam.Marginals(graph, values).marginalCovariance(_KEY)
-    solve_time = time.perf_counter() - t0
+    t_cov = time.perf_counter()
+    if robust is None or robust == "gnc":
+        linear = _linearised(graph, values, len(obs), weights, r_all, J_all)
+        covariance = gtsam.Marginals(linear, values).marginalCovariance(_KEY)
+    else:
+        covariance = gtsam.Marginals(graph, values).marginalCovariance(_KEY)
+    t_diag = time.perf_counter()
+    solve_time = t_diag - t0
 
-    diag = diagnose(
-        T, obs, prior=pr, confidence=confidence, rank_tol=rank_tol,
+    diag, residuals = _diagnose(
+        T, obs, pr, confidence, rank_tol, observability, (r_all, J_all),
         iterations=iterations, final_cost=cost, solve_time=solve_time,
     )
     est_info = {
         "diagnostics": diag,
         "iterations": iterations,
         "solve_time": solve_time,
+        "timings": {
+            "start": t0 - t_start,
+            "solve": t_cov - t0,
+            "covariance": t_diag - t_cov,
+            "diagnostics": time.perf_counter() - t_diag,
+        },
         "robust": robust,
         **extra,
     }
-    return PoseEstimate(
-        T, "gtsam", stacked_residuals(T, obs), covariance=covariance, info=est_info
-    )
+    return PoseEstimate(T, "gtsam", residuals, covariance=covariance, info=est_info)

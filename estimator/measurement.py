@@ -16,6 +16,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+import gtsam
 import numpy as np
 
 from estimator import se3
@@ -31,12 +32,27 @@ __all__ = [
 
 #: Indices of the pinned components ``omega_x, omega_z, v_y`` in a ``[omega, v]`` tangent.
 PINNED = (0, 2, 4)
+_PINNED = list(PINNED)
 
 
 def grasp_error(T_ref_object: np.ndarray, obs: GraspObservation) -> np.ndarray:
     """``(6,)`` body error ``[omega, v]`` of the measured jaw relative to the predicted one."""
+    return gtsam.Pose3.Logmap(gtsam.Pose3(_error_pose(T_ref_object, obs)))
+
+
+def _error_pose(T_ref_object: np.ndarray, obs: GraspObservation) -> np.ndarray:
+    """``inv(T_ref_object @ T_object_grasp) @ T_ref_grasp``, the closed-form inverse inline.
+
+    This is the hot path of every estimator; the operations are those of ``se3.inverse`` and
+    ``se3.make_pose`` without their call overhead.
+    """
     T_ref_grasp_pred = T_ref_object @ obs.T_object_grasp
-    return se3.log(se3.inverse(T_ref_grasp_pred) @ obs.T_ref_grasp)
+    Rt = T_ref_grasp_pred[:3, :3].T
+    T_inv = np.zeros((4, 4))
+    T_inv[:3, :3] = Rt
+    T_inv[:3, 3] = -Rt @ T_ref_grasp_pred[:3, 3]
+    T_inv[3, 3] = 1.0
+    return T_inv @ obs.T_ref_grasp
 
 
 def grasp_residual(
@@ -54,21 +70,32 @@ def grasp_residual(
         ``(3,)`` whitened ``[omega_x/sigma_rot, omega_z/sigma_rot, v_y/sigma_trans]``, and with
         ``jacobian=True`` also its ``(3, 6)`` derivative with respect to ``xi = [omega, v]``.
     """
-    e = grasp_error(T_ref_object, obs)
-    w = obs.sqrt_information
-    r = w * e[list(PINNED)]
+    E = gtsam.Pose3(_error_pose(T_ref_object, obs))
+    w = obs._sqrt_information
     if not jacobian:
-        return r
+        return w * gtsam.Pose3.Logmap(E)[_PINNED]
+    # Logmap's Jacobian is Jr^-1(e), the same matrix as se3.log_derivative(e).
+    J_log = np.empty((6, 6), order="F")
+    e = gtsam.Pose3.Logmap(E, J_log)
     # inv(X exp(xi) T_og) T_rg = E exp(-Ad(inv(T_rg) X) xi), so d log / d xi = -Jr^-1(e) Ad(.)
-    H6 = -se3.log_derivative(e) @ se3.adjoint(se3.inverse(obs.T_ref_grasp) @ T_ref_object)
-    return r, w[:, None] * H6[list(PINNED)]
+    A = obs._T_grasp_ref @ T_ref_object
+    R = A[:3, :3]
+    Ad = np.zeros((6, 6))
+    Ad[:3, :3] = R
+    Ad[3:, 3:] = R
+    Ad[3:, :3] = se3.skew(A[:3, 3]) @ R
+    H6 = -J_log @ Ad
+    return w * e[_PINNED], w[:, None] * H6[_PINNED]
 
 
 def stacked_residuals(
     T_ref_object: np.ndarray, observations: Sequence[GraspObservation]
 ) -> np.ndarray:
     """``(N, 3)`` whitened residuals of every grasp at ``T_ref_object``."""
-    return np.array([grasp_residual(T_ref_object, o) for o in observations]).reshape(-1, 3)
+    out = np.empty((len(observations), 3))
+    for k, o in enumerate(observations):
+        out[k] = grasp_residual(T_ref_object, o)
+    return out
 
 
 def commanded_poses(observations: Sequence[GraspObservation]) -> list[np.ndarray | None]:

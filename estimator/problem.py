@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from estimator import se3
-from estimator.closed_form import estimate_exact
+from estimator.closed_form import _exact_pose
 from estimator.errors import DegenerateGraspsError, InvalidPriorError
 from estimator.types import GraspObservation
 
@@ -136,7 +136,7 @@ def initial_pose(
     if initial is not None:
         return se3.validate_pose(initial, "initial")
     try:
-        return np.array(estimate_exact(observations).T_ref_object)
+        return _exact_pose(observations)
     except DegenerateGraspsError:
         pass
     if prior is not None:

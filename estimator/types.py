@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from estimator.errors import InvalidObservationError
-from estimator.se3 import validate_pose
+from estimator.se3 import adjoint, inverse, validate_pose
 
 __all__ = ["GraspObservation", "PoseEstimate"]
 
@@ -53,6 +53,11 @@ class GraspObservation:
     sigma_translation: float = DEFAULT_SIGMA_TRANSLATION
     sigma_rotation: float = DEFAULT_SIGMA_ROTATION
     arm: str | None = None
+    # Derived once here because every residual evaluation needs them (estimator.measurement).
+    _T_grasp_object: np.ndarray = field(init=False, repr=False)
+    _T_grasp_ref: np.ndarray = field(init=False, repr=False)
+    _adjoint_grasp_object: np.ndarray = field(init=False, repr=False)
+    _sqrt_information: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         try:
@@ -77,6 +82,12 @@ class GraspObservation:
             object.__setattr__(self, name, float(value))
         if self.arm is not None and not isinstance(self.arm, str):
             raise InvalidObservationError(f"arm must be a string or None, got {self.arm!r}")
+        object.__setattr__(self, "_T_grasp_object", _frozen(inverse(self.T_object_grasp)))
+        object.__setattr__(self, "_T_grasp_ref", _frozen(inverse(self.T_ref_grasp)))
+        object.__setattr__(
+            self, "_adjoint_grasp_object", _frozen(adjoint(self._T_grasp_object))
+        )
+        object.__setattr__(self, "_sqrt_information", _frozen(self.sqrt_information))
 
     @property
     def axis_object(self) -> np.ndarray:

@@ -78,3 +78,26 @@ def test_bad_input_raises_named_errors():
     coplanar = np.array([G[0], G[1], jaw_frame([0.0, -0.05, 0.0125], [1, 0, 1], [0, 1, 0])])
     with pytest.raises(UnobservableError, match="translation along object y"):
         estimate(simulate_grasps(coplanar, rng).observations, method="casadi")
+
+
+def test_zero_copy_evaluation_equals_the_ordinary_casadi_call():
+    from estimator.casadi_backend import _Evaluator, _pack
+    from estimator.problem import PosePrior
+
+    rng = np.random.default_rng(16)
+    for n, with_prior in ((3, False), (5, True)):
+        grasps = np.concatenate([paper_grasps("l_bar"), _extra_grasps(n - 3)])
+        trial = simulate_grasps(grasps, rng)
+        prior = PosePrior(trial.T_ref_object_true, np.eye(6) * 1e-4) if with_prior else None
+        f = stacked_function(n)
+        evaluate = _Evaluator(f, trial.observations, prior)
+        for _ in range(3):
+            T = trial.T_ref_object_true @ se3.exp(rng.normal(size=6) * 0.01)
+            r, J = evaluate(T)
+            r_ref, J_ref = f(T, np.zeros(6), *_pack(trial.observations))
+            np.testing.assert_array_equal(r[: 3 * n], np.asarray(r_ref).ravel())
+            np.testing.assert_array_equal(J[: 3 * n], np.asarray(J_ref))
+            if with_prior:
+                rp, Jp = prior.residual(T)
+                np.testing.assert_array_equal(r[3 * n :], rp)
+                np.testing.assert_array_equal(J[3 * n :], Jp)

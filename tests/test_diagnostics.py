@@ -134,3 +134,67 @@ def test_standalone_diagnosis_of_a_closed_form():
     np.testing.assert_allclose(d.chi2, exact.chi2)
     with pytest.raises(ValueError, match="confidence"):
         diagnose(exact.T_ref_object, trial.observations, confidence=1.5)
+
+
+def _loo_reference(r, J, A_prior, active):
+    """Leave-one-out statistics one grasp at a time, as the module docstring defines them."""
+    n = len(active)
+    rows = np.repeat(active, 3)
+    P = np.linalg.inv(J[rows].T @ J[rows] + A_prior)
+    T, dof, red = np.zeros(n), np.zeros(n, dtype=int), np.zeros((n, 3))
+    for k in np.flatnonzero(active):
+        Jk = J[3 * k : 3 * k + 3]
+        S = np.eye(3) - Jk @ P @ Jk.T
+        lam, U = np.linalg.eigh(0.5 * (S + S.T))
+        keep = lam > 1e-6
+        z = U[:, keep].T @ r[3 * k : 3 * k + 3]
+        T[k], dof[k] = np.sum(z**2 / lam[keep]), np.sum(keep)
+        red[k] = np.clip(np.diag(S), 0.0, 1.0)
+    return T, dof, red
+
+
+@pytest.mark.parametrize("with_prior", [False, True])
+def test_batched_leave_one_out_equals_the_per_grasp_definition(with_prior):
+    from estimator.diagnostics import _loo, stacked_jacobian
+    from estimator.problem import PosePrior
+
+    rng = np.random.default_rng(18)
+    for k_slip in range(4):
+        trial = simulate_grasps(L_BAR_4, rng)
+        obs = _slip(trial.observations, k_slip, TILT_3DEG)
+        prior = PosePrior(trial.T_ref_object_true, np.eye(6) * 1e-4) if with_prior else None
+        T_est = estimate(obs, method="gtsam", prior=prior).T_ref_object
+        r_all, J_all = stacked_jacobian(T_est, obs, prior)
+        r, J = r_all[:12], J_all[:12]
+        A_prior = J_all[12:].T @ J_all[12:] if with_prior else np.zeros((6, 6))
+        for active in (np.ones(4, bool), np.arange(4) != k_slip):
+            T, dof, p, red = _loo(r, J, A_prior, active)
+            T_ref, dof_ref, red_ref = _loo_reference(r, J, A_prior, active)
+            np.testing.assert_allclose(T, T_ref, rtol=1e-12, atol=1e-12)
+            np.testing.assert_array_equal(dof, dof_ref)
+            np.testing.assert_array_equal(red, red_ref)
+            assert np.all(p[dof == 0] == 1.0)
+            np.testing.assert_allclose(p[dof > 0], stats.chi2.sf(T[dof > 0], dof[dof > 0]),
+                                       rtol=1e-10)
+
+
+@pytest.mark.parametrize("method", ["gtsam", "casadi"])
+def test_estimators_attach_the_standalone_diagnosis(method):
+    # The estimators reuse the observability check and linearisation they already computed;
+    # the result must be what diagnose() computes from scratch.
+    rng = np.random.default_rng(19)
+    for k_slip in (None, 2):
+        trial = simulate_grasps(L_BAR_4, rng)
+        obs = list(trial.observations) if k_slip is None else _slip(
+            trial.observations, k_slip, TILT_3DEG)
+        est = estimate(obs, method=method)
+        d = est.info["diagnostics"]
+        ref = diagnose(est.T_ref_object, obs, iterations=d.iterations,
+                       final_cost=d.final_cost, solve_time=d.solve_time)
+        for f in dataclasses.fields(d):
+            a, b = getattr(d, f.name), getattr(ref, f.name)
+            if isinstance(a, np.ndarray):
+                np.testing.assert_array_equal(a, b, err_msg=f.name)
+            else:
+                assert a == b, f.name
+        assert set(est.info["timings"]) == {"start", "solve", "covariance", "diagnostics"}

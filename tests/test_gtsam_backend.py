@@ -216,3 +216,29 @@ def test_registered_and_in_the_demo(capsys):
     assert demo.main(["--seed", "1"]) == 0
     out = capsys.readouterr().out
     assert "gtsam" in out and "casadi" in out
+
+
+@pytest.mark.parametrize("case", ["plain", "prior", "weights"])
+def test_covariance_from_the_shared_linearisation_is_gtsams_marginal(case):
+    import gtsam
+
+    from estimator.gtsam_backend import _KEY, _graph, _linearised
+    from estimator.problem import PosePrior
+
+    rng = np.random.default_rng(17)
+    for _ in range(5):
+        trial = simulate_grasps(L_BAR_4, rng)
+        obs = list(trial.observations)
+        prior = PosePrior(trial.T_ref_object_true, np.diag([1e-4] * 3 + [1e-6] * 3)) \
+            if case == "prior" else None
+        weights = np.array([0.0, 0.3, 1.0, 0.8]) if case == "weights" else None
+        T = estimate(obs, method="gtsam").T_ref_object
+        graph = _graph(obs, prior, weights)
+        values = gtsam.Values()
+        values.insert(_KEY, gtsam.Pose3(T))
+        r_all, J_all = stacked_jacobian(T, obs, prior)
+        linear = _linearised(graph, values, len(obs), weights, r_all, J_all)
+        np.testing.assert_array_equal(
+            gtsam.Marginals(linear, values).marginalCovariance(_KEY),
+            gtsam.Marginals(graph, values).marginalCovariance(_KEY),
+        )

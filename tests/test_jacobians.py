@@ -114,3 +114,49 @@ def test_casadi_exp_and_log_match_gtsam(scale):
         np.testing.assert_allclose(np.asarray(log_f(T)).ravel(), se3.log(T), atol=1e-12)
         # log(exp(xi)) = xi has the identity as derivative, also at and near zero.
         np.testing.assert_allclose(np.asarray(jac_f(xi)), np.eye(6), atol=1e-9)
+
+
+def _reference_residual(T, obs):
+    """The measurement model spelled out with the generic se3 helpers (no cached inverses)."""
+    e = se3.log(se3.inverse(T @ obs.T_object_grasp) @ obs.T_ref_grasp)
+    w = obs.sqrt_information
+    H6 = -se3.log_derivative(e) @ se3.adjoint(se3.inverse(obs.T_ref_grasp) @ T)
+    return w * e[[0, 2, 4]], w[:, None] * H6[[0, 2, 4]]
+
+
+@pytest.mark.parametrize("error_scale", [1.0, 1e-3, 0.0])
+def test_fast_grasp_residual_is_the_generic_formula_bit_for_bit(error_scale):
+    # The optimisers' stopping tests are decided by the last bits of the residual: the hot
+    # path must compute the same numbers as the textbook formula, not merely close ones.
+    rng = np.random.default_rng(13)
+    for _ in range(50):
+        T, obs = _random_case(rng, error_scale, sigmas=(2e-4, np.radians(0.1)))
+        r_ref, J_ref = _reference_residual(T, obs)
+        r, J = grasp_residual(T, obs, jacobian=True)
+        np.testing.assert_array_equal(r, r_ref)
+        np.testing.assert_array_equal(J, J_ref)
+        np.testing.assert_array_equal(grasp_residual(T, obs), r_ref)
+
+
+def test_cached_inverses_follow_replace_and_pickle():
+    import dataclasses
+    import pickle
+
+    rng = np.random.default_rng(14)
+    T, obs = _random_case(rng, 0.1)
+    moved = dataclasses.replace(obs, T_ref_grasp=obs.T_ref_grasp @ se3.exp(rng.normal(size=6)))
+    assert not moved._T_grasp_ref.flags.writeable
+    for o in (obs, moved, pickle.loads(pickle.dumps(moved))):
+        np.testing.assert_array_equal(o._T_grasp_ref, se3.inverse(o.T_ref_grasp))
+        np.testing.assert_array_equal(o._T_grasp_object, se3.inverse(o.T_object_grasp))
+        np.testing.assert_array_equal(o._sqrt_information, o.sqrt_information)
+        np.testing.assert_array_equal(grasp_residual(T, o), _reference_residual(T, o)[0])
+    assert "_T_grasp" not in repr(obs)
+
+
+def test_information_jacobian_is_the_stacked_generic_adjoint():
+    rng = np.random.default_rng(15)
+    obs = [_random_case(rng, 0.1, sigmas=(2e-4, 1e-3))[1] for _ in range(5)]
+    rows = [-o.sqrt_information[:, None] * se3.adjoint(se3.inverse(o.T_object_grasp))[[0, 2, 4]]
+            for o in obs]
+    np.testing.assert_array_equal(information_jacobian(obs), np.vstack(rows))
