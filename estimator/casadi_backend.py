@@ -23,13 +23,11 @@ from estimator import se3
 from estimator.diagnostics import (
     DEFAULT_CONFIDENCE,
     RANK_TOL,
-    _checked_observability,
     _diagnose,
 )
 from estimator.errors import ConvergenceError
-from estimator.geometry import check_observations, check_spanning
 from estimator.measurement import PINNED
-from estimator.problem import PosePrior, initial_pose, parse_prior, require_grasp_count
+from estimator.problem import PosePrior, prepare
 from estimator.types import GraspObservation, PoseEstimate
 
 __all__ = ["estimate_casadi", "se3_exp", "se3_log", "stacked_function"]
@@ -263,14 +261,10 @@ def estimate_casadi(
         ConvergenceError: If the solver hits ``max_iterations``.
     """
     t_start = time.perf_counter()
-    obs = check_observations(observations)
-    pr = parse_prior(prior)
-    require_grasp_count(obs, pr)
-    observability = _checked_observability(obs, pr, rank_tol)
-    if pr is None:
-        # Full rank is not enough: axes 0.01 deg apart are observable with metres of std.
-        check_spanning(obs, min_angle_deg=min_angle_deg)
-    T0 = initial_pose(obs, initial, pr)
+    problem = prepare(observations, initial=initial, prior=prior, rank_tol=rank_tol,
+                      min_angle_deg=min_angle_deg)
+    obs, pr, observability, T0 = (problem.observations, problem.prior, problem.observability,
+                                  problem.T_start)
 
     t0 = time.perf_counter()
     evaluate = _Evaluator(stacked_function(len(obs)), obs, pr)

@@ -27,15 +27,13 @@ from estimator import se3
 from estimator.diagnostics import (
     DEFAULT_CONFIDENCE,
     RANK_TOL,
-    _checked_observability,
     _diagnose,
     require_observable,
     stacked_jacobian,
 )
 from estimator.errors import ConvergenceError, UnobservableError
-from estimator.geometry import check_observations, check_spanning
 from estimator.measurement import grasp_residual
-from estimator.problem import PosePrior, initial_pose, parse_prior, require_grasp_count
+from estimator.problem import PosePrior, prepare
 from estimator.robust import check_robust, gnc_tls
 from estimator.types import GraspObservation, PoseEstimate
 
@@ -226,16 +224,11 @@ def estimate_gtsam(
         ConvergenceError: If LM hits ``max_iterations``.
     """
     t_start = time.perf_counter()
-    obs = check_observations(observations)
-    pr = parse_prior(prior)
     robust, threshold = check_robust(robust, robust_threshold)
-    require_grasp_count(obs, pr)
-    # LM returns quietly on an indeterminate system and Marginals throws: check the rank first.
-    observability = _checked_observability(obs, pr, rank_tol)
-    if pr is None:
-        # Full rank is not enough: axes 0.01 deg apart are observable with metres of std.
-        check_spanning(obs, min_angle_deg=min_angle_deg)
-    T0 = initial_pose(obs, initial, pr)
+    problem = prepare(observations, initial=initial, prior=prior, rank_tol=rank_tol,
+                      min_angle_deg=min_angle_deg)
+    obs, pr, observability, T0 = (problem.observations, problem.prior, problem.observability,
+                                  problem.T_start)
 
     t0 = time.perf_counter()
     weights = None

@@ -12,7 +12,14 @@ from estimator.closed_form import _exact_pose
 from estimator.errors import DegenerateGraspsError, InvalidPriorError
 from estimator.types import GraspObservation
 
-__all__ = ["PosePrior", "initial_pose", "parse_prior", "require_grasp_count"]
+__all__ = [
+    "PosePrior",
+    "PreparedProblem",
+    "initial_pose",
+    "parse_prior",
+    "prepare",
+    "require_grasp_count",
+]
 
 
 def _frozen(A: np.ndarray) -> np.ndarray:
@@ -143,3 +150,54 @@ def initial_pose(
         return np.array(prior.T_ref_object)
     o = observations[0]
     return o.T_ref_grasp @ se3.inverse(o.T_object_grasp)
+
+
+@dataclass(frozen=True, eq=False)
+class PreparedProblem:
+    """The validated inputs of an optimised estimate.
+
+    Attributes:
+        observations: The grasps, checked.
+        prior: The parsed prior, or ``None``.
+        observability: What the rank check found (see ``estimator.diagnostics``), reused by the
+            diagnostics of the estimate.
+        T_start: ``(4, 4)`` start pose of the solver, metres.
+    """
+
+    observations: list[GraspObservation]
+    prior: PosePrior | None
+    observability: tuple
+    T_start: np.ndarray
+
+
+def prepare(
+    observations: object,
+    *,
+    initial: object,
+    prior: object,
+    rank_tol: float,
+    min_angle_deg: float,
+) -> PreparedProblem:
+    """Validate the inputs every optimised back end takes, in the order that names errors best.
+
+    Raises:
+        InvalidObservationError: If an item is not a :class:`estimator.GraspObservation`.
+        InvalidPriorError: If ``prior`` is malformed.
+        DegenerateGraspsError: Too few grasps, or (without a prior) axes closer than
+            ``min_angle_deg`` to parallel or to one plane.
+        UnobservableError: If a pose direction is unobservable, named in words.
+        InvalidPoseError: If ``initial`` is not a rigid transform.
+    """
+    # Deferred: diagnostics imports this module for PosePrior.
+    from estimator.diagnostics import _checked_observability
+    from estimator.geometry import check_observations, check_spanning
+
+    obs = check_observations(observations)
+    pr = parse_prior(prior)
+    require_grasp_count(obs, pr)
+    # LM returns quietly on an indeterminate system and Marginals throws: check the rank first.
+    observability = _checked_observability(obs, pr, rank_tol)
+    if pr is None:
+        # Full rank is not enough: axes 0.01 deg apart are observable with metres of std.
+        check_spanning(obs, min_angle_deg=min_angle_deg)
+    return PreparedProblem(obs, pr, observability, initial_pose(obs, initial, pr))
