@@ -54,7 +54,7 @@ axes = arrays(np.float64, (3, 3), elements=st.floats(-1.0, 1.0)).filter(
 @SETTINGS
 @given(axes, poses, st.sampled_from(["exact", "paper", "gtsam", "casadi"]))
 def test_any_triplet_gives_a_pose_or_a_named_error(axes_, T_true, method):
-    grasps = [jaw_frame(np.zeros(3), a, np.cross(a, [0.3, 0.5, 0.7]) + [1e-3, 0, 0])
+    grasps = [jaw_frame(np.zeros(3), a, np.cross(a, [0.3, 0.5, 0.7]) + np.array([1e-3, 0, 0]))
               for a in axes_]
     obs = [estimator.GraspObservation(T, T_true @ T) for T in grasps]
     try:
