@@ -169,6 +169,11 @@ class CartesianAdmittance:
         law: The discretised admittance law (its ``dt`` is the control period).
         damping: Damped-least-squares damping ``lambda`` (m, rad).
         iterations: DLS iterations per control period.
+
+    Attributes:
+        residual: Norm of ``log6`` (m and rad mixed) from the joint target's TCP to the
+            compliant target after the last :meth:`update`: near zero while the target is
+            reachable, large when the DLS cannot follow it (a singularity, out of reach).
     """
 
     def __init__(self, kinematics: URKinematics, law: AdmittanceLaw, *, damping: float = 1e-3,
@@ -183,6 +188,7 @@ class CartesianAdmittance:
         self.state = AdmittanceState()
         self.T_base_desired = np.eye(4)
         self.q_command = np.zeros(6)
+        self.residual = 0.0
 
     def start(self, q_command: np.ndarray, T_base_desired: np.ndarray | None = None) -> None:
         """Begin at rest at joint target ``q_command`` (rad); desired TCP = its FK by default."""
@@ -190,6 +196,7 @@ class CartesianAdmittance:
         self.T_base_desired = (self.kin.fk_tcp(self.q_command) if T_base_desired is None
                                else np.asarray(T_base_desired, dtype=float))
         self.state = AdmittanceState()
+        self.residual = 0.0
 
     def update(self, wrench_tcp: np.ndarray, R_desired_tcp: np.ndarray) -> np.ndarray:
         """One control period: new offset from the wrench, new joint target from the offset.
@@ -208,13 +215,15 @@ class CartesianAdmittance:
         model, data, frame = self.kin.model, self._data, self.kin.tcp_frame
         q = self.q_command
         lam2 = self.damping**2
-        for _ in range(self.iterations):
+        # The last pass only measures what the iterations left (the residual).
+        for i in range(self.iterations + 1):
             pin.framesForwardKinematics(model, data, q)
             err = pin.log6(data.oMf[frame].actInv(target)).vector
-            if float(err @ err) < 1e-24:
+            if float(err @ err) < 1e-24 or i == self.iterations:
                 break
             J = pin.computeFrameJacobian(model, data, q, frame, pin.ReferenceFrame.LOCAL)
             q = q + J.T @ np.linalg.solve(J @ J.T + lam2 * np.eye(6), err)
+        self.residual = float(np.linalg.norm(err))
         self.q_command = q
         return q
 

@@ -39,6 +39,7 @@ from estimator import PINNED, GraspObservation, PoseEstimate
 from planning.antipodal import plan_grasps
 from planning.dual_arm import DualArmCell
 from planning.errors import PlanningError
+from planning.gripper import HandE
 from planning.grouping import group_by_axis
 from planning.handover import RegraspPlan, plan_handover
 from planning.objects import diamond_l, l_bar
@@ -85,7 +86,8 @@ class EpisodeConfig:
         stiffness_rotation: Admittance stiffness about each TCP axis, N·m/rad.
         mass: Admittance virtual mass, kg.
         inertia: Admittance virtual rotational inertia, kg·m².
-        damping_ratio: Admittance damping ratio (translation and rotation).
+        damping_ratio: Admittance damping ratio in translation.
+        damping_ratio_rotation: Admittance damping ratio in rotation.
         grip_force: Finger force limit while closed, N.
         finger_speed: Finger speed, m/s per finger.
         joint_speed: Peak joint speed of the planned motions, rad/s.
@@ -101,6 +103,12 @@ class EpisodeConfig:
         sigma_translation: Std the observations declare along the jaw axis, m.
         sigma_rotation: Tilt std the observations declare, rad.
         planner_samples: Surface samples of the antipodal grasp planner.
+        planning_clearance: Margin by which the gripper must clear the object on every
+            planned motion, m (:func:`plan_episode`).
+        ik_tolerance: Largest joint-space-solver miss that still counts as reached, m and rad
+            (norm of ``log6``): a plan configuration whose FK misses its planned jaw pose, or an
+            admittance target the damped least squares cannot follow, ends the episode with
+            ``IK_FAILED``.
     """
 
     placement_sigma_position: float = 0.002
@@ -111,6 +119,7 @@ class EpisodeConfig:
     mass: float = 2.0
     inertia: float = 0.01
     damping_ratio: float = 3.0
+    damping_ratio_rotation: float = 10.0
     grip_force: float = 40.0
     finger_speed: float = 0.05
     joint_speed: float = 1.5
@@ -126,6 +135,8 @@ class EpisodeConfig:
     sigma_translation: float = 2e-4
     sigma_rotation: float = math.radians(0.1)
     planner_samples: int = 600
+    planning_clearance: float = 2e-3
+    ik_tolerance: float = 1e-4
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
@@ -233,10 +244,38 @@ def _mesh_of(obj: str | trimesh.Trimesh) -> trimesh.Trimesh:
     raise SimConfigError(f"obj must be 'l_bar', 'diamond_l' or a trimesh.Trimesh, got {obj!r}")
 
 
+def _inflated(gripper: HandE, clearance: float) -> HandE:
+    """The gripper with its body grown by ``clearance`` (m) on every face but the flange's.
+
+    The body's face towards the fingertips moves ``clearance`` closer to them (shorter
+    fingers, deeper body); its sides grow by ``clearance`` each. Pads, stroke and TCP are
+    unchanged, so joint configurations planned with it are valid for ``gripper``.
+    """
+    if clearance == 0:
+        return gripper
+    x, y, z = gripper.body_size
+    return dataclasses.replace(
+        gripper, body_size=(x + 2 * clearance, y + 2 * clearance, z + clearance),
+        finger_length=gripper.finger_length - clearance)
+
+
 def plan_episode(
-    mesh: trimesh.Trimesh, cell: DualArmCell, rng: np.random.Generator, *, samples: int = 600
+    mesh: trimesh.Trimesh, cell: DualArmCell, rng: np.random.Generator, *, samples: int = 600,
+    clearance: float = 2e-3,
 ) -> tuple[RegraspPlan, np.ndarray]:
     """Plan grasps, triplets and the handover for an object resting on its ``z = 0`` face.
+
+    Args:
+        mesh: Watertight mesh, metres, object frame.
+        cell: The two-arm cell the plan is for.
+        rng: Seeds the grasp sampler and the search order.
+        samples: Surface samples of the antipodal grasp planner.
+        clearance: Margin, m, by which the gripper (body and fingers) must clear the object on
+            every planned motion; 0 plans with ``cell`` and the planner's defaults. The
+            planner alone accepts paths that pass the object at any positive distance, and
+            the executed object pose differs from the planned one by the placement error
+            (mm): measured, a grasp-3 approach of the diamond L passing at 0.7 mm hit the
+            object (0.8 mm off its planned pose in hand ``b``) and knocked it out.
 
     Returns:
         The plan and the assumed table pose ``(4, 4)`` (object frame origin at the cell's pick
@@ -249,7 +288,17 @@ def plan_episode(
     T_table[:3, 3] = cell.pick_center
     T_table[2, 3] = cell.table_top_z - float(mesh.bounds[0, 2])
     groups = group_by_axis(plan_grasps(mesh, cell.gripper, rng, n_samples=samples))
-    plan = plan_handover(rank_triplets(groups), mesh, T_table, cell, rng)
+    planning_cell, checks = cell, {}
+    if clearance > 0:
+        # The planner shrinks the fingers by cell.finger_margin (so a pad resting on a face
+        # reads free) and checks motions at joint steps of 0.15 rad: a fingertip then swept
+        # ~5 cm between checks and a diamond-L approach passed 1.2 mm *through* a corner.
+        # Grow body and fingers by the clearance instead and check every 0.01 rad (~4 mm of
+        # fingertip travel at the UR3e's reach).
+        planning_cell = dataclasses.replace(cell, gripper=_inflated(cell.gripper, clearance),
+                                            finger_margin=-clearance)
+        checks = {"max_joint_step": 0.01}
+    plan = plan_handover(rank_triplets(groups), mesh, T_table, planning_cell, rng, **checks)
     return plan, T_table
 
 
@@ -300,7 +349,8 @@ class _Runner:
             self.grip[a].set_width(cell.gripper.stroke)
         params = AdmittanceParams.from_natural(
             mass=cfg.mass, inertia=cfg.inertia, stiffness=cfg.stiffness,
-            stiffness_rotation=cfg.stiffness_rotation, damping_ratio=cfg.damping_ratio)
+            stiffness_rotation=cfg.stiffness_rotation, damping_ratio=cfg.damping_ratio,
+            damping_ratio_rotation=cfg.damping_ratio_rotation)
         law = AdmittanceLaw(params, self.dt)
         self.adm = {a: CartesianAdmittance(self.kin, law) for a in self.arms}
         self.steps = 0
@@ -401,6 +451,11 @@ class _Runner:
             if admittance:
                 R_base_tcp = R_world_base.T @ self.jaw_measured(arm)[:3, :3]
                 servo.q_target = adm.update(w, R_base_desired.T @ R_base_tcp)
+                if adm.residual > cfg.ik_tolerance:
+                    raise _EpisodeFailedError(
+                        Outcome.IK_FAILED,
+                        f"arm {arm!r}: the joint solver misses the compliant TCP target by "
+                        f"{adm.residual:.2e} (log6 norm) at t = {self.data.time:.3f} s")
             self.step()
             times.append(self.data.time)
             wrenches.append(w)
@@ -453,8 +508,13 @@ def run_episode(
         The :class:`EpisodeResult`; failures are in its ``outcome``, never raised.
 
     Raises:
-        SimConfigError: On a bad ``obj`` or configuration value.
+        SimConfigError: On a bad ``obj``, an unknown option or a bad configuration value.
     """
+    known = {f.name for f in dataclasses.fields(EpisodeConfig)}
+    unknown = sorted(set(config) - known)
+    if unknown:
+        raise SimConfigError(f"unknown episode option(s) {unknown}; EpisodeConfig has "
+                             f"{sorted(known)}")
     cfg = EpisodeConfig(**config)  # type: ignore[arg-type]
     mesh = _mesh_of(obj)
     cell = cell or DualArmCell()
@@ -464,7 +524,7 @@ def run_episode(
     if plan is None:
         try:
             plan = plan_episode(mesh, cell, np.random.default_rng(seed),
-                                samples=cfg.planner_samples)
+                                samples=cfg.planner_samples, clearance=cfg.planning_clearance)
         except PlanningError as exc:
             T = np.eye(4)
             return EpisodeResult(Outcome.PLAN_FAILED, str(exc), [], None, {}, [], np.zeros(2),
@@ -476,6 +536,10 @@ def run_episode(
     # Error in the object frame (z up on the table): a slide in the table plane and a yaw about
     # the object's own origin, not about the world's.
     T_placed = T_assumed @ T_err
+    unreachable = _unreachable(regrasp, T_assumed, cell, cfg.ik_tolerance)
+    if unreachable:
+        return EpisodeResult(Outcome.IK_FAILED, unreachable, [], None, {}, [], np.zeros(2),
+                             T_placed, T_assumed, regrasp)
     runner = _Runner(mesh, T_placed, cell, cfg, regrasp.q_home, on_step)
     records: list[GraspRecord] = []
     observations: list[GraspObservation] = []
@@ -502,6 +566,39 @@ def run_episode(
     return EpisodeResult(outcome, message, observations, T_ref_true, estimates, records, slip,
                          T_placed, T_assumed, regrasp, float(runner.data.time), wall,
                          runner.steps)
+
+
+def _unreachable(plan: RegraspPlan, T_world_object: np.ndarray, cell: DualArmCell,
+                 tolerance: float) -> str:
+    """Why the plan's joint configurations cannot be executed in ``cell`` ("" if they can).
+
+    Every configuration must lie within the joint limits, and each grasp configuration must put
+    the jaw where the plan wants it: grasp 1 on the object at its assumed table pose, grasps 2
+    and 3 at their planned pose relative to the holding hand's planned configuration. A plan
+    made for another cell (other base poses, another tool offset) fails here instead of
+    driving the arms to wrong poses.
+    """
+    lower, upper = np.asarray(cell.params.lower), np.asarray(cell.params.upper)
+    configurations = [(m.label, m.arm, m.q_to) for m in plan.motions]
+    configurations += [(f"home {a}", a, q) for a, q in plan.q_home.items()]
+    for label, arm, q in configurations:
+        q = np.asarray(q, dtype=float)
+        inside = np.all(q >= lower - 1e-9) and np.all(q <= upper + 1e-9)
+        if not (np.all(np.isfinite(q)) and inside):
+            return (f"{label!r}: arm {arm!r} configuration {np.round(q, 4).tolist()} rad is "
+                    f"outside the joint limits")
+    steps = plan.steps
+    T_world_jaw = [T_world_object @ steps[0].grasp.T_object_grasp]
+    for k in (1, 2):
+        held = steps[k - 1].grasp.T_object_grasp
+        T_world_jaw.append(cell.fk_tcp(steps[k].holder, steps[k].q_holder) @ np.linalg.inv(held)
+                           @ steps[k].grasp.T_object_grasp)
+    for k, (step, T_want) in enumerate(zip(steps, T_world_jaw, strict=True), start=1):
+        miss = _motion_of(T_want, cell.fk_tcp(step.arm, step.q_grasp))
+        if float(np.hypot(*miss)) > tolerance:
+            return (f"grasp {k}: arm {step.arm!r} configuration reaches its planned jaw pose "
+                    f"only within {miss[0] * 1e3:.3f} mm / {math.degrees(miss[1]):.3f} deg")
+    return ""
 
 
 def _execute(r: _Runner, plan: RegraspPlan, cfg: EpisodeConfig,

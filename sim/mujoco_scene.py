@@ -12,7 +12,12 @@ that makes them touch is the planner's error, not a physics event to simulate.
 
 Contact settings are chosen by measurement (``docs/simulation.md``): elliptic friction cones,
 ``impratio`` 10, ``noslip_iterations`` 2 (removes the creep of a held object), pads with
-``condim`` 6 (torsional and rolling friction, so an off-centre hold does not spin).
+``condim`` 4 (sliding and torsional friction, so an off-centre hold does not spin). Not 6: a
+pad touches a flat face at several contact points, whose normal forces already resist rolling;
+MuJoCo's per-point rolling friction shares the elliptic cone with the sliding friction, and with
+``mu_roll = 1e-4 m`` the rolling moments of a held object saturated the cone of every pad contact,
+leaving the grasp in a sliding state in which a second, compliant hand slowly spun the object
+(``docs/simulation.md``).
 """
 
 from __future__ import annotations
@@ -58,7 +63,8 @@ class ContactSettings:
         impratio: Ratio of frictional to normal constraint impedance (stiffer friction).
         noslip_iterations: Post-solve iterations of the no-slip solver (0 disables it).
         solver_iterations: Main solver iterations.
-        pad_condim: Contact dimensionality of pads and object (3, 4 or 6).
+        pad_condim: Contact dimensionality of pads and object (1, 3, 4 or 6; 6 adds rolling
+            friction, which saturates the friction cone of flat-pad contacts).
         friction: ``(sliding, torsional, rolling)`` friction of the pads (rubber).
         object_friction: ``(sliding, torsional, rolling)`` of the object and the table; MuJoCo
             takes the larger of two geoms' values, so pads grip with ``friction`` while the
@@ -74,8 +80,8 @@ class ContactSettings:
     impratio: float = 10.0
     noslip_iterations: int = 2
     solver_iterations: int = 50
-    pad_condim: int = 6
-    friction: tuple[float, float, float] = (1.0, 0.005, 1e-4)
+    pad_condim: int = 4
+    friction: tuple[float, float, float] = (1.0, 0.008, 1e-4)
     object_friction: tuple[float, float, float] = (0.3, 0.001, 1e-5)
     solref: tuple[float, float] = (0.002, 1.0)
     solimp: tuple[float, float, float, float, float] = (0.99, 0.999, 5e-4, 0.5, 2.0)

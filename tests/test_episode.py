@@ -124,3 +124,46 @@ def test_render_video_and_wrench_plot(plan, admittance_run, tmp_path):
         return
     mp4 = save_video(rec.frames, tmp_path / "episode.mp4", fps=4)
     assert mp4.stat().st_size > 1000
+
+
+def test_a_plan_for_another_cell_ends_in_ik_failed(plan):
+    # Arm b's base 3 cm further out: the plan's joint configurations no longer reach its grasps.
+    cell = DualArmCell()
+    moved = dict(cell.T_world_base)
+    moved["b"] = moved["b"].copy()
+    moved["b"][1, 3] -= 0.03
+    r = run_episode("l_bar", seed=SEED, plan=plan, cell=DualArmCell(T_world_base=moved), **FAST)
+    assert r.outcome is Outcome.IK_FAILED
+    assert "grasp 2" in r.message and "'b'" in r.message and "30.0" in r.message
+    assert r.steps == 0 and r.estimates == {} and r.plan is plan[0]
+
+
+def test_joint_solver_reports_a_target_it_cannot_reach():
+    from planning.ur_kinematics import URKinematics
+    from sim.admittance import AdmittanceLaw, AdmittanceParams
+    from sim.controller import CartesianAdmittance
+
+    cell = DualArmCell()
+    kin = URKinematics(gripper=cell.gripper, params=cell.params)
+    law = AdmittanceLaw(AdmittanceParams.from_natural(
+        mass=2.0, inertia=0.01, stiffness=200.0, stiffness_rotation=2.0), 1e-3)
+    adm = CartesianAdmittance(kin, law)
+    q = cell.q_home["a"]
+    adm.start(q)
+    adm.update(np.r_[0.0, 0.0, 0.0, 0.0, 0.0, 5.0], np.eye(3))
+    assert adm.residual < 1e-9
+    far = kin.fk_tcp(q)
+    far[:3, 3] += [2.0, 0.0, 0.0]  # 2 m away: beyond the UR3e's 0.5 m reach
+    adm.start(q, far)
+    adm.update(np.zeros(6), np.eye(3))
+    assert adm.residual > 0.1
+
+
+def test_diamond_l_grasps_conform_and_the_estimate_matches_truth():
+    # Seed 1 used to spin in the holding hand while grasp 2 closed (rolling friction saturated
+    # the pads' friction cones) and never converged.
+    r = run_episode("diamond_l", seed=1, **FAST)
+    assert r.outcome is Outcome.SUCCESS, r.message
+    assert all(g.converged for g in r.grasps)
+    dp, dr = _error(r.T_ref_object_true, r.estimates["exact"].T_ref_object)
+    assert dp < 0.5e-3 and dr < math.radians(0.2), (dp * 1e3, math.degrees(dr))
