@@ -22,14 +22,19 @@ from sim.experiments import (
 )
 from sim.kinematic import KinematicConfig, KinematicTrial, free_part, simulate_grasps
 
-_EPISODE_NAMES = ("EpisodeConfig", "EpisodeResult", "GraspRecord", "Outcome", "run_episode")
+#: Names that import MuJoCo, by the module that holds them: loaded on first use.
+_LAZY = {
+    "EpisodeConfig": "episode", "EpisodeResult": "episode", "GraspRecord": "episode",
+    "Outcome": "episode", "run_episode": "episode",
+    "Table1": "table1", "format_table1": "table1", "run_table1": "table1",
+}
 
 
 def __getattr__(name: str) -> object:
-    if name in _EPISODE_NAMES:
-        from sim import episode
+    if name in _LAZY:
+        import importlib
 
-        return getattr(episode, name)
+        return getattr(importlib.import_module(f"sim.{_LAZY[name]}"), name)
     raise AttributeError(f"module 'sim' has no attribute {name!r}")
 
 
@@ -44,11 +49,14 @@ __all__ = [
     "MonteCarloResult",
     "Outcome",
     "Sweep",
+    "Table1",
     "format_table",
+    "format_table1",
     "free_part",
     "run_comparison",
     "run_episode",
     "run_monte_carlo",
+    "run_table1",
     "simulate_grasps",
     "sweep_noise",
     "sweep_non_orthogonality",

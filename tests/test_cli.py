@@ -157,3 +157,14 @@ def test_simulate_then_estimate_gives_the_api_estimate(capsys, tmp_path):
     # The same log through the Python API.
     api = estimator.estimate(estimator.load_log(log).observations, method="gtsam")
     np.testing.assert_array_equal(api.T_ref_object, from_log["gtsam"]["T_ref_object"])
+
+
+def test_table1_prints_the_papers_layout(capsys, tmp_path):
+    out_file = tmp_path / "t1.md"
+    code, out, _ = _run(capsys, "table1", "--objects", "l_bar", "--seeds", "2", "--out",
+                        str(out_file))
+    assert code == 0
+    assert out == out_file.read_text()
+    assert "L1" in out and "TL1" not in out
+    for method in estimator.METHODS:
+        assert method in out

@@ -16,11 +16,12 @@ from collections.abc import Sequence
 
 from estimator import EstimatorError
 from planning import PlanningError
-from sim.cli import compare_cmd, estimate_cmd, plan_cmd, simulate_cmd, sweep_cmd
+from sim.cli import compare_cmd, estimate_cmd, plan_cmd, simulate_cmd, sweep_cmd, table1_cmd
+from sim.errors import SimError
 
 __all__ = ["build_parser", "main"]
 
-SUBCOMMANDS = (plan_cmd, simulate_cmd, estimate_cmd, compare_cmd, sweep_cmd)
+SUBCOMMANDS = (plan_cmd, simulate_cmd, estimate_cmd, compare_cmd, sweep_cmd, table1_cmd)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -49,6 +50,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         # devnull so that the interpreter's final flush does not raise again.
         sys.stdout = open(os.devnull, "w")
         return 0
-    except (EstimatorError, PlanningError, OSError) as exc:
+    except (EstimatorError, PlanningError, SimError, OSError) as exc:
         sys.stderr.write(f"regrasp {args.command}: error: {exc}\n")
         return 2
