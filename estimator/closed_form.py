@@ -48,14 +48,18 @@ def estimate_exact(
 
 
 def _exact_pose(
-    observations: Sequence[GraspObservation], *, min_angle_deg: float = 1.0
+    observations: Sequence[GraspObservation], *, min_angle_deg: float = 1.0,
+    checked: bool = False,
 ) -> np.ndarray:
     """The ``(4, 4)`` pose of :func:`estimate_exact` without its residuals (the optimisers' start).
+
+    ``checked=True`` skips :func:`check_spanning` for a caller that has just run it.
 
     Raises:
         DegenerateGraspsError: As :func:`estimate_exact`.
     """
-    check_spanning(observations, min_angle_deg=min_angle_deg)
+    if not checked:
+        check_spanning(observations, min_angle_deg=min_angle_deg)
     a = np.array([o.axis_object for o in observations])
     b = np.array([o.axis_ref for o in observations])
     w_rot = np.array([1.0 / o.sigma_rotation**2 for o in observations])

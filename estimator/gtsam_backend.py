@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
-from functools import partial
 
 import gtsam
 import numpy as np
@@ -32,7 +31,7 @@ from estimator.diagnostics import (
     stacked_jacobian,
 )
 from estimator.errors import ConvergenceError, UnobservableError
-from estimator.measurement import grasp_residual
+from estimator.measurement import PINNED, grasp_residual
 from estimator.problem import PosePrior, prepare
 from estimator.robust import check_robust, gnc_tls
 from estimator.types import GraspObservation, PoseEstimate
@@ -40,21 +39,33 @@ from estimator.types import GraspObservation, PoseEstimate
 __all__ = ["estimate_gtsam"]
 
 _KEY = gtsam.symbol("x", 0)
+_PINNED = list(PINNED)
 
 
-def _grasp_error(
-    obs: GraspObservation, scale: float, this: gtsam.CustomFactor, values: gtsam.Values, H: list
-) -> np.ndarray:
-    T = values.atPose3(_KEY).matrix()
-    if H is None:
-        r = grasp_residual(T, obs)
-        return r if scale == 1.0 else scale * r
-    r, J = grasp_residual(T, obs, jacobian=True)
-    if scale == 1.0:  # x * 1.0 == x exactly: skip the copies
-        H[0] = J
-        return r
-    H[0] = scale * J
-    return scale * r
+class _GraspFactorError:
+    """The error of one grasp's ``CustomFactor``: :func:`estimator.grasp_residual` on Pose3s.
+
+    The same expression as ``grasp_residual``, ``log(inv(T_og) inv(X) T_rg)`` and its Jacobian
+    ``-Jr^-1(e) Ad(inv(T_rg) X)``, composed with GTSAM's own ``Pose3`` operations on poses
+    converted once per graph: 2-4x faster than the numpy path in the callback that LM calls
+    most (a test proves the two equal to 1e-12).
+    """
+
+    def __init__(self, obs: GraspObservation, scale: float) -> None:
+        self._grasp_object = gtsam.Pose3(obs._T_grasp_object)
+        self._ref_grasp = gtsam.Pose3(obs.T_ref_grasp)
+        self._grasp_ref = self._ref_grasp.inverse()
+        self._w = scale * obs._sqrt_information
+
+    def __call__(self, this: gtsam.CustomFactor, values: gtsam.Values, H: list) -> np.ndarray:
+        X = values.atPose3(_KEY)
+        E = self._grasp_object.compose(X.inverse()).compose(self._ref_grasp)
+        if H is None:
+            return self._w * gtsam.Pose3.Logmap(E)[_PINNED]
+        J_log = np.empty((6, 6), order="F")
+        e = gtsam.Pose3.Logmap(E, J_log)
+        H[0] = -self._w[:, None] * (J_log @ self._grasp_ref.compose(X).AdjointMap())[_PINNED]
+        return self._w * e[_PINNED]
 
 
 def _mestimator(robust: str, k: float) -> gtsam.noiseModel.mEstimator.Base:
@@ -76,7 +87,7 @@ def _graph(
     for k, obs in enumerate(observations):
         w = 1.0 if weights is None else float(weights[k])
         if w > 0.0:
-            graph.add(gtsam.CustomFactor(noise, [_KEY], partial(_grasp_error, obs, np.sqrt(w))))
+            graph.add(gtsam.CustomFactor(noise, [_KEY], _GraspFactorError(obs, np.sqrt(w))))
     if prior is not None:
         graph.add(
             gtsam.PriorFactorPose3(

@@ -200,4 +200,8 @@ def prepare(
     if pr is None:
         # Full rank is not enough: axes 0.01 deg apart are observable with metres of std.
         check_spanning(obs, min_angle_deg=min_angle_deg)
-    return PreparedProblem(obs, pr, observability, initial_pose(obs, initial, pr))
+        T_start = (se3.validate_pose(initial, "initial") if initial is not None
+                   else _exact_pose(obs, checked=True))
+    else:
+        T_start = initial_pose(obs, initial, pr)
+    return PreparedProblem(obs, pr, observability, T_start)

@@ -238,7 +238,10 @@ def test_covariance_from_the_shared_linearisation_is_gtsams_marginal(case):
         values.insert(_KEY, gtsam.Pose3(T))
         r_all, J_all = stacked_jacobian(T, obs, prior)
         linear = _linearised(graph, values, len(obs), weights, r_all, J_all)
-        np.testing.assert_array_equal(
-            gtsam.Marginals(linear, values).marginalCovariance(_KEY),
-            gtsam.Marginals(graph, values).marginalCovariance(_KEY),
+        # The graph's factors compose Pose3s in C++, the shortcut uses the numpy residual: the
+        # same expression, equal to rounding (1e-13 relative).
+        marginal = gtsam.Marginals(graph, values).marginalCovariance(_KEY)
+        np.testing.assert_allclose(
+            gtsam.Marginals(linear, values).marginalCovariance(_KEY), marginal,
+            rtol=1e-11, atol=1e-12 * np.abs(marginal).max(),
         )

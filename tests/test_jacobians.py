@@ -160,3 +160,27 @@ def test_information_jacobian_is_the_stacked_generic_adjoint():
     rows = [-o.sqrt_information[:, None] * se3.adjoint(se3.inverse(o.T_object_grasp))[[0, 2, 4]]
             for o in obs]
     np.testing.assert_array_equal(information_jacobian(obs), np.vstack(rows))
+
+
+def test_gtsam_factor_error_and_jacobian_equal_the_shared_residual():
+    import gtsam
+
+    from estimator.gtsam_backend import _KEY, _GraspFactorError
+    from planning.paper_grasps import paper_grasps as _paper_grasps
+    from sim.kinematic import simulate_grasps as _simulate
+
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        trial = _simulate(_paper_grasps("diamond_l"), rng)
+        T = trial.T_ref_object_true @ se3.exp(rng.normal(scale=0.05, size=6))
+        values = gtsam.Values()
+        values.insert(_KEY, gtsam.Pose3(T))
+        for obs in trial.observations:
+            factor = gtsam.CustomFactor(gtsam.noiseModel.Unit.Create(3), [_KEY],
+                                        _GraspFactorError(obs, 1.0))
+            r, J = grasp_residual(T, obs, jacobian=True)
+            np.testing.assert_allclose(factor.unwhitenedError(values), r, atol=1e-12)
+            linear = factor.linearize(values)
+            A, b = linear.jacobian()
+            np.testing.assert_allclose(A, J, rtol=1e-12, atol=1e-12 * np.abs(J).max())
+            np.testing.assert_allclose(b, -r, atol=1e-12)
