@@ -50,6 +50,8 @@ def _mujoco(obj: str, seed: int) -> int:
     if result.outcome is not Outcome.SUCCESS:
         return 3
     T_true = result.T_ref_object_true
+    out.write("object pose in the reference frame (arm a's jaw at grasp 1, chained through the "
+              "handovers; docs/simulation.md):\n")
     out.write(f"{'truth':>8}  {_format_pose(T_true)}\n")
     for method, est in result.estimates.items():
         dp, dr = pose_difference(T_true, est.T_ref_object)
