@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Callable, Iterable
 from typing import Any
 
 from estimator.casadi_backend import estimate_casadi
 from estimator.closed_form import estimate_exact, estimate_paper
-from estimator.errors import UnknownMethodError
+from estimator.errors import InvalidOptionError, UnknownMethodError
 from estimator.geometry import check_observations
 from estimator.gtsam_backend import estimate_gtsam
 from estimator.types import GraspObservation, PoseEstimate
@@ -44,6 +45,7 @@ def estimate(
 
     Raises:
         UnknownMethodError: If ``method`` is not a known name.
+        InvalidOptionError: If an option is not one the method takes, or is out of range.
         InvalidObservationError: If an item is not a :class:`GraspObservation`.
         DegenerateGraspsError: If the grasps cannot pin the pose (:class:`UnobservableError`
             from the optimised methods, naming the unobservable directions).
@@ -51,5 +53,15 @@ def estimate(
     if method not in METHODS:
         raise UnknownMethodError(
             f"unknown method {method!r}; known methods: {', '.join(sorted(METHODS))}"
+        )
+    accepted = [
+        name for name, p in inspect.signature(METHODS[method]).parameters.items()
+        if p.kind is inspect.Parameter.KEYWORD_ONLY
+    ]
+    unknown = sorted(set(options) - set(accepted))
+    if unknown:
+        raise InvalidOptionError(
+            f"method {method!r} takes no option {', '.join(map(repr, unknown))}; its options: "
+            f"{', '.join(accepted) or 'none'}"
         )
     return METHODS[method](check_observations(observations), **options)

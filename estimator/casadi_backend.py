@@ -25,7 +25,7 @@ from estimator.diagnostics import (
     RANK_TOL,
     _diagnose,
 )
-from estimator.errors import ConvergenceError
+from estimator.errors import ConvergenceError, check_number
 from estimator.measurement import PINNED
 from estimator.problem import PosePrior, prepare
 from estimator.types import GraspObservation, PoseEstimate
@@ -261,8 +261,10 @@ def estimate_casadi(
         ConvergenceError: If the solver hits ``max_iterations``.
     """
     t_start = time.perf_counter()
+    check_number("step_tol", step_tol, low=0.0)
     problem = prepare(observations, initial=initial, prior=prior, rank_tol=rank_tol,
-                      min_angle_deg=min_angle_deg)
+                      min_angle_deg=min_angle_deg, confidence=confidence,
+                      max_iterations=max_iterations)
     obs, pr, observability, T0 = (problem.observations, problem.prior, problem.observability,
                                   problem.T_start)
 

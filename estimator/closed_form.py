@@ -9,7 +9,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from estimator import se3
-from estimator.errors import DegenerateGraspsError
+from estimator.errors import DegenerateGraspsError, InvalidOptionError
 from estimator.geometry import check_spanning
 from estimator.measurement import commanded_poses, stacked_residuals
 from estimator.types import GraspObservation, PoseEstimate
@@ -123,7 +123,7 @@ def estimate_paper(
 
     Raises:
         DegenerateGraspsError: Not exactly three grasps, or axes that do not span 3-D.
-        ValueError: If ``eq17`` is not one of the two names.
+        InvalidOptionError: If ``eq17`` is not one of the two names.
     """
     if len(observations) != 3:
         raise DegenerateGraspsError(
@@ -131,7 +131,7 @@ def estimate_paper(
             "use method='exact' or an optimised method for other counts"
         )
     if eq17 not in ("printed", "corrected"):
-        raise ValueError(f"eq17 must be 'printed' or 'corrected', got {eq17!r}")
+        raise InvalidOptionError(f"eq17 must be 'printed' or 'corrected', got {eq17!r}")
     check_spanning(observations, min_angle_deg=min_angle_deg)
     o1, o2, o3 = observations
     _, T_ref_g2_cmd, T_ref_g3_cmd = commanded_poses(observations)

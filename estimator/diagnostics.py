@@ -41,7 +41,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import special
 
-from estimator.errors import UnobservableError
+from estimator import se3
+from estimator.errors import UnobservableError, check_number
+from estimator.geometry import check_observations
 from estimator.measurement import _PINNED, grasp_residual
 from estimator.problem import PosePrior
 from estimator.types import GraspObservation
@@ -370,8 +372,14 @@ def diagnose(
         The :class:`Diagnostics`.
 
     Raises:
-        ValueError: If ``confidence`` is not in ``(0, 1)``.
+        InvalidPoseError: If ``T_ref_object`` is not a rigid transform.
+        InvalidObservationError: If an item is not a :class:`estimator.GraspObservation`.
+        InvalidOptionError: If ``confidence`` is not in ``(0, 1)`` or ``rank_tol`` not in
+            ``(0, 1)``.
     """
+    T_ref_object = se3.validate_pose(T_ref_object, "T_ref_object")
+    observations = check_observations(observations)
+    check_number("rank_tol", rank_tol, low=0.0, high=1.0)
     J0 = information_jacobian(observations, prior)
     observability = (J0, *_observability(J0, rank_tol))
     return _diagnose(
@@ -402,10 +410,9 @@ def _diagnose(
         computed on the way (the estimators report them).
 
     Raises:
-        ValueError: If ``confidence`` is not in ``(0, 1)``.
+        InvalidOptionError: If ``confidence`` is not in ``(0, 1)``.
     """
-    if not 0.0 < confidence < 1.0:
-        raise ValueError(f"confidence must be in (0, 1), got {confidence!r}")
+    check_number("confidence", confidence, low=0.0, high=1.0)
     n = len(observations)
     if linearisation is None:
         linearisation = stacked_jacobian(T_ref_object, observations, prior)

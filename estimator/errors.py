@@ -13,6 +13,7 @@ __all__ = [
     "UnknownMethodError",
     "UnknownRobustKernelError",
     "UnobservableError",
+    "check_number",
 ]
 
 
@@ -62,3 +63,28 @@ class UnknownRobustKernelError(EstimatorError):
 
 class ConvergenceError(EstimatorError):
     """An iterative estimator stopped at its iteration limit without meeting its tolerances."""
+
+
+def check_number(name: str, value: object, *, low: float, high: float = float("inf"),
+                 integer: bool = False, low_open: bool = True) -> None:
+    """Raise :class:`InvalidOptionError` unless ``value`` is a number in ``(low, high)``.
+
+    Args:
+        name: The option's name, for the message.
+        value: The value given.
+        low: Lower bound (exclusive unless ``low_open=False``).
+        high: Upper bound (exclusive).
+        integer: Require an ``int``.
+        low_open: Whether ``low`` itself is excluded.
+    """
+    import math
+
+    kinds = (int,) if integer else (int, float)
+    ok = isinstance(value, kinds) and not isinstance(value, bool)
+    if ok:
+        v = float(value)  # type: ignore[arg-type]
+        ok = math.isfinite(v) and (v > low if low_open else v >= low) and v < high
+    if not ok:
+        kind = "an integer" if integer else "a number"
+        lo = "(" if low_open else "["
+        raise InvalidOptionError(f"{name} must be {kind} in {lo}{low}, {high}), got {value!r}")

@@ -8,7 +8,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from estimator.errors import DegenerateGraspsError, InvalidObservationError
+from estimator.errors import DegenerateGraspsError, InvalidObservationError, check_number
 from estimator.types import GraspObservation
 
 __all__ = ["axis_angle_deg", "check_observations", "check_spanning"]
@@ -63,6 +63,7 @@ def check_spanning(
             ``min_angle_deg`` (naming the pair and the angle); in general, every axis within
             ``min_angle_deg`` of one plane (naming the plane normal and the largest angle).
     """
+    check_number("min_angle_deg", min_angle_deg, low=0.0, high=90.0)
     n = len(observations)
     if n < min_count:
         raise DegenerateGraspsError(

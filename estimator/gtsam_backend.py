@@ -207,7 +207,10 @@ def estimate_gtsam(
             m-estimators with block reweighting, acting on each grasp's whitened residual
             norm; Tukey starts from the Huber solution) or ``"gnc"`` (truncated least squares
             by graduated non-convexity, :func:`estimator.robust.gnc_tls`; rejected grasps get
-            weight 0).
+            weight 0). The diagnostics of a robust estimate are those of the plain
+            least-squares problem at the robust solution: a rejected grasp still counts in the
+            global chi-square and is flagged (it is the one that slipped), so ``consistent`` is
+            false after a correct rejection; the weights say which grasps the pose rests on.
         robust_threshold: The kernel's threshold on a grasp's whitened residual norm; default
             :data:`estimator.robust.DEFAULT_THRESHOLD` (3.368, the 99 % point of chi(3)).
         confidence: Confidence of the slip tests in the diagnostics.
@@ -237,7 +240,8 @@ def estimate_gtsam(
     t_start = time.perf_counter()
     robust, threshold = check_robust(robust, robust_threshold)
     problem = prepare(observations, initial=initial, prior=prior, rank_tol=rank_tol,
-                      min_angle_deg=min_angle_deg)
+                      min_angle_deg=min_angle_deg, confidence=confidence,
+                      max_iterations=max_iterations)
     obs, pr, observability, T0 = (problem.observations, problem.prior, problem.observability,
                                   problem.T_start)
 

@@ -146,10 +146,16 @@ def loads_log(text: str) -> RegraspLog:
             f"got {root.get('format')!r}"
         )
     version = root.get("version")
-    if version != FORMAT_VERSION:
+    if type(version) is not int or version != FORMAT_VERSION:  # True == 1 in Python
         raise LogFormatError(
             f"{_where(root, 'log')}: unsupported version {version!r}; this library reads "
             f"version {FORMAT_VERSION}"
+        )
+    units = root.get("units", {"length": "m", "angle": "rad"})
+    if units != {"length": "m", "angle": "rad"}:
+        raise LogFormatError(
+            f"{_where(root, 'log')}: field 'units' must be {{\"length\": \"m\", \"angle\": "
+            f"\"rad\"}} (convert the poses to metres and radians), got {units!r}"
         )
     frame = _get(root, "frame", "log")
     grasps = _get(root, "grasps", "log")

@@ -9,7 +9,7 @@ import numpy as np
 
 from estimator import se3
 from estimator.closed_form import _exact_pose
-from estimator.errors import DegenerateGraspsError, InvalidPriorError
+from estimator.errors import DegenerateGraspsError, InvalidPriorError, check_number
 from estimator.types import GraspObservation
 
 __all__ = [
@@ -177,6 +177,8 @@ def prepare(
     prior: object,
     rank_tol: float,
     min_angle_deg: float,
+    confidence: float,
+    max_iterations: int,
 ) -> PreparedProblem:
     """Validate the inputs every optimised back end takes, in the order that names errors best.
 
@@ -187,7 +189,12 @@ def prepare(
             ``min_angle_deg`` to parallel or to one plane.
         UnobservableError: If a pose direction is unobservable, named in words.
         InvalidPoseError: If ``initial`` is not a rigid transform.
+        InvalidOptionError: If a numeric option is out of range.
     """
+    check_number("rank_tol", rank_tol, low=0.0, high=1.0)
+    check_number("min_angle_deg", min_angle_deg, low=0.0, high=90.0)
+    check_number("confidence", confidence, low=0.0, high=1.0)
+    check_number("max_iterations", max_iterations, low=1, integer=True, low_open=False)
     # Deferred: diagnostics imports this module for PosePrior.
     from estimator.diagnostics import _checked_observability
     from estimator.geometry import check_observations, check_spanning

@@ -35,8 +35,9 @@ __all__ = [
 ROBUST_KERNELS = ("cauchy", "gnc", "huber", "tukey")
 
 #: Default kernel threshold on the norm of a grasp's whitened 3-vector residual: the 99 %
-#: quantile of a chi distribution with 3 dof (3.368), so that an inlier grasp is down-weighted
-#: with probability 1 % (Huber, Tukey, GNC-TLS) and Cauchy's scale keeps inliers near weight 1.
+#: quantile of a chi distribution with 3 dof (3.368). A grasp's residual *at the fit* has fewer
+#: than 3 dof (the fit absorbs part of it), so an inlier reaches it less often than 1 % of the
+#: time, and a slip must be correspondingly larger to be down-weighted.
 DEFAULT_THRESHOLD = math.sqrt(float(stats.chi2.ppf(0.99, 3)))
 
 _log = logging.getLogger(__name__)

@@ -55,6 +55,10 @@ class KinematicConfig:
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise SimConfigError(f"KinematicConfig.{name} must be >= 0, got {value!r}")
+        for name in ("sigma_translation", "sigma_rotation"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise SimConfigError(f"KinematicConfig.{name} must be > 0, got {value!r}")
         if not self.arms:
             raise SimConfigError("KinematicConfig.arms must name at least one arm")
 

@@ -138,6 +138,29 @@ CASES = [
      estimator.LogFormatError, "unsupported version 9"),
     ("log that is not JSON", lambda: estimator.loads_log("grasps: 3"), estimator.LogFormatError,
      "not valid JSON"),
+    ("an option the method does not take",
+     lambda: estimator.estimate(OBS, method="exact", robust="huber"),
+     estimator.InvalidOptionError, "'exact' takes no option 'robust'"),
+    ("confidence outside (0, 1)", lambda: estimator.estimate(OBS, method="gtsam", confidence=1.5),
+     estimator.InvalidOptionError, "confidence.*1.5"),
+    ("negative step tolerance", lambda: estimator.estimate(OBS, method="casadi", step_tol=-1.0),
+     estimator.InvalidOptionError, "step_tol.*-1.0"),
+    ("negative degeneracy angle",
+     lambda: estimator.estimate(OBS, method="gtsam", min_angle_deg=-1.0),
+     estimator.InvalidOptionError, "min_angle_deg.*-1.0"),
+    ("zero iterations", lambda: estimator.estimate(OBS, method="casadi", max_iterations=0),
+     estimator.InvalidOptionError, "max_iterations.*0"),
+    ("unknown eq. (17) variant", lambda: estimator.estimate(OBS, method="paper", eq17="x"),
+     estimator.InvalidOptionError, "eq17.*'x'"),
+    ("diagnosing a non-pose", lambda: estimator.diagnose(np.ones((4, 4)), OBS),
+     estimator.InvalidPoseError, "T_ref_object last row"),
+    ("log in millimetres",
+     lambda: estimator.loads_log('{"format": "bimanual-regrasp-log", "version": 1, '
+                                 '"units": {"length": "mm", "angle": "deg"}}'),
+     estimator.LogFormatError, "'units' must be.*'mm'"),
+    ("log version true", lambda: estimator.loads_log('{"format": "bimanual-regrasp-log", '
+                                                     '"version": true}'),
+     estimator.LogFormatError, "unsupported version True"),
     # --- planning: meshes
     ("millimetre mesh", lambda: planning.load_mesh(trimesh.creation.box([125.0, 25.0, 25.0])),
      planning.MeshScaleError, "millimetres"),
@@ -176,6 +199,8 @@ CASES = [
     # --- sim
     ("negative kinematic noise", lambda: KinematicConfig(noise_translation=-1e-3),
      SimError, "noise_translation.*-0.001"),
+    ("zero declared sigma", lambda: KinematicConfig(sigma_rotation=0.0), SimError,
+     "sigma_rotation.*0.0"),
     ("unknown episode object", lambda: _episode("cube"), SimError, "cube"),
     ("unknown episode option", lambda: _episode("l_bar", grip=3.0), SimError, "grip"),
 ]
@@ -210,4 +235,4 @@ def test_every_error_is_a_value_error_under_its_package_root():
 
 
 def test_the_suite_is_not_trivially_small():
-    assert len(CASES) >= 40
+    assert len(CASES) >= 55

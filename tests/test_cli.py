@@ -168,3 +168,14 @@ def test_table1_prints_the_papers_layout(capsys, tmp_path):
     assert "L1" in out and "TL1" not in out
     for method in estimator.METHODS:
         assert method in out
+
+
+def test_robust_kernel_with_a_method_without_kernels_is_an_error(capsys, log_path):
+    code, _, err = _run(capsys, "estimate", str(log_path[0]), "--method", "exact",
+                        "--robust", "gnc")
+    assert code == 2 and "--robust gnc needs --method gtsam" in err
+
+
+def test_negative_noise_is_reported_in_the_units_typed(capsys):
+    code, _, err = _run(capsys, "compare", "--noise-mm", "-1", "--workers", "0")
+    assert code == 2 and "--noise-mm must be >= 0, got -1.0" in err

@@ -12,6 +12,7 @@ from planning.paper_grasps import PAPER_OBJECTS
 from sim.cli.common import add_executor_arguments, make_executor, progress_bar
 from sim.cli.estimate_cmd import format_estimate
 from sim.cli.serialize import estimate_to_dict, to_jsonable
+from sim.errors import SimConfigError
 from sim.experiments import MonteCarloConfig, format_table, run_monte_carlo
 
 __all__ = ["add_parser", "run"]
@@ -49,6 +50,9 @@ def run(args: argparse.Namespace, out: IO[str]) -> int:
             for est in ests:
                 out.write(format_estimate(est, log.T_ref_object_true) + "\n")
         return 0
+    for flag, value in (("--noise-mm", args.noise_mm), ("--noise-deg", args.noise_deg)):
+        if not value >= 0:
+            raise SimConfigError(f"{flag} must be >= 0, got {value}")
     config = MonteCarloConfig(
         n_trials=args.trials, seed=args.seed,
         noise_translation=args.noise_mm * 1e-3, noise_rotation=math.radians(args.noise_deg),

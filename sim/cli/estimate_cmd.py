@@ -68,10 +68,14 @@ def run(args: argparse.Namespace, out: IO[str]) -> int:
     """Run the subcommand; returns the exit code."""
     log = estimator.load_log(args.log)
     methods = list(estimator.METHODS) if args.method == "all" else [args.method]
-    options = {"robust": args.robust} if args.robust else {}
+    if args.robust and args.method not in ("gtsam", "all"):
+        raise estimator.InvalidOptionError(
+            f"--robust {args.robust} needs --method gtsam (or all), got --method {args.method}"
+        )
     results = []
     for method in methods:
-        kwargs = options if method == "gtsam" else {}
+        # With --method all, the kernel applies to gtsam, the only method that has kernels.
+        kwargs = {"robust": args.robust} if args.robust and method == "gtsam" else {}
         results.append(estimator.estimate(log.observations, method=method, **kwargs))
     if args.json:
         doc = {"log": str(args.log), "grasps": len(log.observations),
