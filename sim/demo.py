@@ -14,6 +14,7 @@ import sys
 from collections.abc import Sequence
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 import estimator
 from estimator import se3
@@ -26,8 +27,8 @@ __all__ = ["main", "pose_difference"]
 def pose_difference(T_true: np.ndarray, T_est: np.ndarray) -> tuple[float, float]:
     """Position error (m) and rotation error (rad) of ``T_est`` against ``T_true``."""
     dp = float(np.linalg.norm(T_est[:3, 3] - T_true[:3, 3]))
-    dR = T_true[:3, :3].T @ T_est[:3, :3]
-    angle = math.acos(max(-1.0, min(1.0, 0.5 * (np.trace(dR) - 1.0))))
+    # The rotation vector's norm, not acos of the trace (which floors at ~1e-8 rad).
+    angle = float(Rotation.from_matrix(T_true[:3, :3].T @ T_est[:3, :3]).magnitude())
     return dp, angle
 
 
