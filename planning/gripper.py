@@ -10,6 +10,7 @@ the planes ``y = ±width/2``; the flange sits at ``z = -tcp_offset``.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -105,6 +106,26 @@ class HandE:
         T = np.eye(4)
         T[2, 3] = self.tcp_offset
         return T
+
+    def inflated(self, clearance: float) -> HandE:
+        """The gripper with its body and fingers grown by ``clearance`` (m) for planning.
+
+        The body's sides grow by ``clearance`` each and its face towards the fingertips moves
+        ``clearance`` closer to them (shorter fingers, deeper body). Pads, stroke and TCP are
+        unchanged, so joint configurations planned with it are valid for this gripper.
+
+        Raises:
+            ConfigError: If ``clearance`` is negative or leaves no finger.
+        """
+        if not (np.isfinite(clearance) and clearance >= 0):
+            raise ConfigError(f"clearance must be >= 0 m, got {clearance!r}")
+        if clearance == 0:
+            return self
+        x, y, z = self.body_size
+        return dataclasses.replace(
+            self, body_size=(x + 2 * clearance, y + 2 * clearance, z + clearance),
+            finger_length=self.finger_length - clearance,
+        )
 
     def boxes(self, width: float) -> list[Box]:
         """The gripper's collision boxes at an opening ``width``, in the jaw frame.

@@ -13,6 +13,7 @@ T_object_grasp`` to rounding.
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import logging
 import time
@@ -72,6 +73,14 @@ class HandoverConfig:
         handover_poses: ``(P, 4, 4)`` candidate object poses in the world for the handovers, m;
             ``None`` uses :func:`handover_poses` around the cell's handover centre.
         max_expansions: Budget of search nodes before giving up.
+        clearance: Margin by which the gripper (body and fingers) must clear the object and
+            the other arm on every planned configuration, m. 0 plans with the cell's own
+            collision model, whose fingers are shrunk by ``cell.finger_margin`` so a resting
+            pad reads free: paths may then pass the object at any positive distance, which a
+            real object a few mm off its planned pose will not tolerate (measured in
+            simulation: an approach 0.7 mm from the diamond L knocked it out of the other
+            hand). Use with a small ``max_joint_step`` (e.g. 0.01 rad, ~4 mm of fingertip
+            travel at the UR3e's reach), or the checks miss thin corners between samples.
     """
 
     approach_distance: float = 0.06
@@ -82,6 +91,7 @@ class HandoverConfig:
     permute_groups: bool = True
     handover_poses: np.ndarray | None = None
     max_expansions: int = 20000
+    clearance: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("approach_distance", "lift_height", "max_joint_step", "max_branch_jump"):
@@ -89,6 +99,8 @@ class HandoverConfig:
                 raise ConfigError(f"HandoverConfig.{name} must be > 0, got {getattr(self, name)!r}")
         if self.finger_clearance < 0:
             raise ConfigError(f"finger_clearance must be >= 0, got {self.finger_clearance!r}")
+        if not (np.isfinite(self.clearance) and self.clearance >= 0):
+            raise ConfigError(f"clearance must be >= 0 m, got {self.clearance!r}")
         if self.max_expansions < 1:
             raise ConfigError(f"max_expansions must be >= 1, got {self.max_expansions!r}")
 
@@ -548,6 +560,11 @@ def plan_handover(
         NoHandoverPlanError: When no plan is feasible, with failure counts per stage.
     """
     cfg = HandoverConfig(**config)  # type: ignore[arg-type]
+    if cfg.clearance > 0:
+        # Plan with a grown gripper and fingers that must not touch: the configurations are
+        # those of the real gripper (same pads and TCP), with the margin everywhere.
+        cell = dataclasses.replace(cell, gripper=cell.gripper.inflated(cfg.clearance),
+                                   finger_margin=-cfg.clearance)
     if len(triplets) == 0:
         raise ConfigError("plan_handover needs at least one triplet, got none")
     T_table = np.asarray(T_world_object_table, dtype=float)

@@ -39,7 +39,6 @@ from estimator import PINNED, GraspObservation, PoseEstimate
 from planning.antipodal import plan_grasps
 from planning.dual_arm import DualArmCell
 from planning.errors import PlanningError
-from planning.gripper import HandE
 from planning.grouping import group_by_axis
 from planning.handover import RegraspPlan, plan_handover
 from planning.objects import diamond_l, l_bar
@@ -244,21 +243,6 @@ def _mesh_of(obj: str | trimesh.Trimesh) -> trimesh.Trimesh:
     raise SimConfigError(f"obj must be 'l_bar', 'diamond_l' or a trimesh.Trimesh, got {obj!r}")
 
 
-def _inflated(gripper: HandE, clearance: float) -> HandE:
-    """The gripper with its body grown by ``clearance`` (m) on every face but the flange's.
-
-    The body's face towards the fingertips moves ``clearance`` closer to them (shorter
-    fingers, deeper body); its sides grow by ``clearance`` each. Pads, stroke and TCP are
-    unchanged, so joint configurations planned with it are valid for ``gripper``.
-    """
-    if clearance == 0:
-        return gripper
-    x, y, z = gripper.body_size
-    return dataclasses.replace(
-        gripper, body_size=(x + 2 * clearance, y + 2 * clearance, z + clearance),
-        finger_length=gripper.finger_length - clearance)
-
-
 def plan_episode(
     mesh: trimesh.Trimesh, cell: DualArmCell, rng: np.random.Generator, *, samples: int = 600,
     clearance: float = 2e-3,
@@ -288,17 +272,10 @@ def plan_episode(
     T_table[:3, 3] = cell.pick_center
     T_table[2, 3] = cell.table_top_z - float(mesh.bounds[0, 2])
     groups = group_by_axis(plan_grasps(mesh, cell.gripper, rng, n_samples=samples))
-    planning_cell, checks = cell, {}
-    if clearance > 0:
-        # The planner shrinks the fingers by cell.finger_margin (so a pad resting on a face
-        # reads free) and checks motions at joint steps of 0.15 rad: a fingertip then swept
-        # ~5 cm between checks and a diamond-L approach passed 1.2 mm *through* a corner.
-        # Grow body and fingers by the clearance instead and check every 0.01 rad (~4 mm of
-        # fingertip travel at the UR3e's reach).
-        planning_cell = dataclasses.replace(cell, gripper=_inflated(cell.gripper, clearance),
-                                            finger_margin=-clearance)
-        checks = {"max_joint_step": 0.01}
-    plan = plan_handover(rank_triplets(groups), mesh, T_table, planning_cell, rng, **checks)
+    # At the default 0.15 rad joint step a fingertip sweeps ~5 cm between checks and a
+    # diamond-L approach passed 1.2 mm *through* a corner: check every 0.01 rad with a margin.
+    checks = {"clearance": clearance, "max_joint_step": 0.01} if clearance > 0 else {}
+    plan = plan_handover(rank_triplets(groups), mesh, T_table, cell, rng, **checks)
     return plan, T_table
 
 

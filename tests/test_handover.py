@@ -138,3 +138,29 @@ def test_collision_model_detects_the_obvious(setup):
     assert label == "object:a"
     T_world_block[:3, 3] += (0.0, 0.0, 0.6)
     assert cell.collision(state, T_world_object=T_world_block, object_collider=big) is None
+
+
+def test_clearance_keeps_the_grippers_away_from_the_object():
+    import dataclasses
+
+    mesh = l_bar()
+    cell = DualArmCell()
+    groups = group_by_axis(plan_grasps(mesh, cell.gripper, np.random.default_rng(0)))
+    T_table = yaw_pose(*cell.pick_center[:2], cell.table_top_z, 0.3)
+    plan = plan_handover(rank_triplets(groups), mesh, T_table, cell, np.random.default_rng(0),
+                         clearance=2e-3, max_joint_step=0.02)
+    # Independent check: along every approach, the open gripper grown by 1.9 mm (fingers
+    # included, not shrunk) stays off the object.
+    grown = dataclasses.replace(cell, gripper=cell.gripper.inflated(1.9e-3),
+                                finger_margin=-1.9e-3)
+    collider = ObjectCollider.from_mesh(mesh)
+    for step in plan.steps:
+        for s in np.linspace(0.0, 1.0, 60):
+            q = step.q_approach + s * (step.q_grasp - step.q_approach)
+            assert grown.collision({step.arm: ArmState(q, step.width_open)},
+                                   object_collider=collider, T_world_object=step.T_world_object,
+                                   object_on_table=step.holder is None, check_self=False,
+                                   check_table=False) is None
+    with pytest.raises(PlanningError, match="clearance must be >= 0"):
+        plan_handover(rank_triplets(groups), mesh, T_table, cell, np.random.default_rng(0),
+                      clearance=-1.0)
