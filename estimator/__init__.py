@@ -12,6 +12,12 @@ reference frame) and get a :class:`PoseEstimate` back::
 Methods: ``"paper"`` (the paper's closed form, eqs. 3–17), ``"exact"`` (an exact closed form
 for any non-parallel triplet or more), ``"gtsam"`` (factor graph, maximum likelihood, prior and
 robust kernels) and ``"casadi"`` (the same maximum likelihood in CasADi).
+
+When the arms carried the object between grasps and their readings are noisy in all six
+coordinates, :func:`estimate_handover` estimates from the raw per-arm readings
+(:class:`MeasuredGrasp`) on one factor graph, and :func:`calibrate_handover_bias` calibrates an
+arm's base from several such sequences; :func:`chain_handovers` + :func:`estimate` is exact only
+when the readings' free coordinates are noise-free (its covariance is then optimistic).
 """
 
 from estimator import se3
@@ -19,6 +25,7 @@ from estimator.api import METHODS, estimate
 from estimator.calibration import (
     CalibrationError,
     CalibrationResult,
+    InconsistentBiasModelError,
     UnobservableBiasError,
     apply_arm_bias,
     calibrate_arm_bias,
@@ -42,6 +49,7 @@ from estimator.errors import (
 )
 from estimator.geometry import check_spanning
 from estimator.gtsam_backend import estimate_gtsam
+from estimator.handover_graph import calibrate_handover_bias, estimate_handover
 from estimator.information import (
     InvalidCriterionError,
     criterion_score,
@@ -66,6 +74,7 @@ __all__ = [
     "Diagnostics",
     "EstimatorError",
     "GraspObservation",
+    "InconsistentBiasModelError",
     "InvalidCriterionError",
     "InvalidObservationError",
     "InvalidOptionError",
@@ -82,6 +91,7 @@ __all__ = [
     "UnobservableError",
     "apply_arm_bias",
     "calibrate_arm_bias",
+    "calibrate_handover_bias",
     "chain_handovers",
     "check_spanning",
     "commanded_poses",
@@ -95,6 +105,7 @@ __all__ = [
     "estimate_casadi",
     "estimate_exact",
     "estimate_gtsam",
+    "estimate_handover",
     "estimate_paper",
     "grasp_error",
     "grasp_residual",

@@ -29,17 +29,26 @@ Observability is checked explicitly (GTSAM's LM returns quietly on a rank-defici
 (Schur complement), column-scaled, and its singular values are compared with ``rtol``; and the
 marginal standard deviations are compared with ``max_std_rotation`` / ``max_std_translation``.
 Directions that fail are described in words; by default :class:`UnobservableBiasError` is raised.
+
+Static-object model. Each trial's object must be static in its reference frame, with
+independent noise on the grasps' pinned components. Observations chained through a carrying
+hand (:func:`estimator.chain_handovers`) violate both: a base bias then enters conjugated by the
+carrying motion and through the holder readings, and the chained noise is correlated. After the
+fit the total chi-square is tested against its dof; below ``min_p_value`` (1e-6)
+:class:`InconsistentBiasModelError` is raised (``on_inconsistent="flag"`` returns the result with
+``consistent == False``). For carried objects use :func:`estimator.calibrate_handover_bias`.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from typing import Literal
 
 import gtsam
 import numpy as np
+from scipy import special
 
 from estimator import se3
 from estimator.closed_form import estimate_exact
@@ -51,8 +60,10 @@ from estimator.types import GraspObservation
 __all__ = [
     "CalibrationError",
     "CalibrationResult",
+    "InconsistentBiasModelError",
     "UnobservableBiasError",
     "apply_arm_bias",
+    "assess_bias",
     "bias_residual",
     "calibrate_arm_bias",
     "correct_arm_bias",
@@ -80,6 +91,18 @@ class UnobservableBiasError(CalibrationError):
         self.result = result
 
 
+class InconsistentBiasModelError(CalibrationError):
+    """The fitted bias leaves residuals far beyond their noise: the data do not fit the model.
+
+    Attributes:
+        result: The :class:`CalibrationResult` computed anyway, for inspection.
+    """
+
+    def __init__(self, message: str, result: CalibrationResult):
+        super().__init__(message)
+        self.result = result
+
+
 @dataclass(frozen=True, eq=False)
 class CalibrationResult:
     """The estimated bias of one arm, its uncertainty and how well the trials pinned it.
@@ -97,6 +120,10 @@ class CalibrationResult:
         residuals: Per trial the ``(N_t, 3)`` whitened residuals at the solution.
         iterations: Levenberg–Marquardt iterations.
         cost: Final least-squares cost (half the sum of squared whitened residuals).
+        total_chi2: Sum of squared whitened residuals of every factor at the solution.
+        total_dof: Its degrees of freedom (residuals minus fitted unknowns).
+        total_p_value: ``P(chi2(total_dof) > total_chi2)``: tiny when the data do not fit the
+            model (see :attr:`consistent`).
     """
 
     T_bias: np.ndarray
@@ -108,6 +135,14 @@ class CalibrationResult:
     residuals: tuple[np.ndarray, ...]
     iterations: int
     cost: float
+    total_chi2: float
+    total_dof: int
+    total_p_value: float
+
+    @property
+    def consistent(self) -> bool:
+        """Whether the global chi-square test passes at p >= 1e-6."""
+        return self.total_p_value >= 1e-6
 
     @property
     def observable(self) -> bool:
@@ -261,6 +296,8 @@ def calibrate_arm_bias(
     max_std_rotation: float | None = math.radians(0.25),
     max_std_translation: float | None = 5e-4,
     on_unobservable: Literal["raise", "flag"] = "raise",
+    on_inconsistent: Literal["raise", "flag"] = "raise",
+    min_p_value: float = 1e-6,
     max_iterations: int = 100,
 ) -> CalibrationResult:
     """Estimate one arm's fixed pose bias from several regrasp trials (GTSAM factor graph).
@@ -283,6 +320,14 @@ def calibrate_arm_bias(
         max_std_translation: Same for translation, m.
         on_unobservable: ``"raise"`` :class:`UnobservableBiasError` (default) or ``"flag"``:
             return the result with :attr:`CalibrationResult.unobservable` filled in.
+        on_inconsistent: ``"raise"`` :class:`InconsistentBiasModelError` (default) when the
+            global chi-square test fails (p below ``min_p_value``), or ``"flag"``: return the
+            result (its :attr:`CalibrationResult.total_p_value` tells).
+        min_p_value: Level of that test. The model assumes each trial's object static in its
+            reference frame with independent noise on the grasps' pinned components: data
+            chained through a carrying hand do not fit it (a base bias then enters conjugated
+            by the carrying motion and through the holder readings, and the chained noise is
+            correlated); use :func:`estimator.calibrate_handover_bias` for those.
         max_iterations: LM iteration limit.
 
     Returns:
@@ -291,6 +336,8 @@ def calibrate_arm_bias(
     Raises:
         CalibrationError: No trials, or no grasp of ``arm`` in any trial, or a bad option.
         UnobservableBiasError: Some bias direction is not pinned (``on_unobservable="raise"``).
+        InconsistentBiasModelError: The fit fails the global chi-square test
+            (``on_inconsistent="raise"``).
         DegenerateGraspsError: A trial's grasps cannot give an initial object pose.
     """
     trial_obs = [check_observations(t) for t in trials]
@@ -302,6 +349,10 @@ def calibrate_arm_bias(
     if on_unobservable not in ("raise", "flag"):
         raise CalibrationError(
             f"on_unobservable must be 'raise' or 'flag', got {on_unobservable!r}"
+        )
+    if on_inconsistent not in ("raise", "flag"):
+        raise CalibrationError(
+            f"on_inconsistent must be 'raise' or 'flag', got {on_inconsistent!r}"
         )
     B0 = np.eye(4) if initial is None else se3.validate_pose(initial, "initial")
 
@@ -344,9 +395,75 @@ def calibrate_arm_bias(
             res_t.append(r)
         residuals.append(np.array(res_t))
     J_o, J_b = np.vstack(rows_o), np.vstack(rows_b)
-    # Eliminate the object poses: the part of the bias columns the objects cannot explain.
-    J_red = J_b - J_o @ np.linalg.lstsq(J_o, J_b, rcond=None)[0]
-    scale = np.linalg.norm(J_b, axis=0)
+    r_all = np.concatenate([np.ravel(r) for r in residuals])
+    n_grasps = sum(len(t) for t in trial_obs)
+    result = assess_bias(
+        J_o, J_b, B, arm,
+        lambda: gtsam.Marginals(graph, solution).marginalCovariance(key_bias),
+        rtol=rtol, max_std_rotation=max_std_rotation, max_std_translation=max_std_translation,
+        on_unobservable=on_unobservable, T_ref_objects=X, residuals=tuple(residuals),
+        iterations=int(optimizer.iterations()), total_chi2=float(r_all @ r_all),
+        total_dof=3 * n_grasps - 6 * len(trial_obs) - 6,
+    )
+    if result.total_p_value < min_p_value and on_inconsistent == "raise":
+        raise InconsistentBiasModelError(
+            f"the data do not fit the static-object bias model: total chi-square "
+            f"{result.total_chi2:.4g} for {result.total_dof} dof (p = "
+            f"{result.total_p_value:.3g} < {min_p_value:.3g}), bias of arm {arm!r} estimated "
+            f"as {np.round(se3.log(B), 6).tolist()}. calibrate_arm_bias assumes the object is "
+            "static in each trial's reference frame with independent noise on each grasp; "
+            "observations chained through a carrying hand (chain_handovers) violate this: use "
+            "calibrate_handover_bias on the raw per-arm readings. Or the sigmas are too small, "
+            "or a grasp slipped. Pass on_inconsistent='flag' to get the result anyway.",
+            result,
+        )
+    return result
+
+
+def assess_bias(
+    J_other: np.ndarray,
+    J_bias: np.ndarray,
+    T_bias: np.ndarray,
+    arm: str,
+    marginal: Callable[[], np.ndarray],
+    *,
+    rtol: float,
+    max_std_rotation: float | None,
+    max_std_translation: float | None,
+    on_unobservable: str,
+    T_ref_objects: np.ndarray,
+    residuals: tuple[np.ndarray, ...],
+    iterations: int,
+    total_chi2: float,
+    total_dof: int,
+) -> CalibrationResult:
+    """Observability and covariance of a solved bias; the :class:`CalibrationResult`.
+
+    Shared by :func:`calibrate_arm_bias` and :func:`estimator.calibrate_handover_bias`.
+
+    Args:
+        J_other: ``(m, n)`` whitened Jacobian of every residual on the other variables.
+        J_bias: ``(m, 6)`` whitened Jacobian on the bias (body perturbation of ``T_bias``).
+        T_bias: ``(4, 4)`` solved bias.
+        arm: The biased arm (for the messages).
+        marginal: Returns the bias's ``(6, 6)`` marginal covariance (called only if observable).
+        rtol: See :func:`calibrate_arm_bias`.
+        max_std_rotation: See :func:`calibrate_arm_bias`.
+        max_std_translation: See :func:`calibrate_arm_bias`.
+        on_unobservable: ``"raise"`` or ``"flag"``.
+        T_ref_objects: ``(T, 4, 4)`` object poses, for the result.
+        residuals: Per trial whitened grasp residuals, for the result.
+        iterations: Solver iterations, for the result.
+        total_chi2: Sum of squared whitened residuals of every factor (no gauge prior).
+        total_dof: Its degrees of freedom when the bias is observable.
+
+    Raises:
+        UnobservableBiasError: Some direction is not pinned and ``on_unobservable="raise"``.
+    """
+    B = T_bias
+    # Eliminate the other variables: the part of the bias columns they cannot explain.
+    J_red = J_bias - J_other @ np.linalg.lstsq(J_other, J_bias, rcond=None)[0]
+    scale = np.linalg.norm(J_bias, axis=0)
     scale[scale == 0] = 1.0
     _, s, Vt = np.linalg.svd(J_red / scale, full_matrices=False)
     null = s < rtol * s[0] if s[0] > 0 else np.ones(6, bool)
@@ -365,7 +482,7 @@ def calibrate_arm_bias(
             u = V[:, i] / np.linalg.norm(V[:, i])
             cov += 1e4 * np.outer(u, u)
     else:
-        cov = cov_pinned = gtsam.Marginals(graph, solution).marginalCovariance(key_bias)
+        cov = cov_pinned = marginal()
     cov_spatial = Ad_B @ cov_pinned @ Ad_B.T
     for block, limit, kind, unit, k in (
         (cov_spatial[:3, :3], max_std_rotation, "rotation", "deg", math.degrees(1.0)),
@@ -383,16 +500,21 @@ def calibrate_arm_bias(
                     f"frame) is poorly determined: std {std * k:.3g} {unit} > "
                     f"{limit * k:.3g} {unit}"
                 )
+    # Unobservable bias directions are absorbed, not fitted: they add back to the dof.
+    dof = int(total_dof + np.count_nonzero(null))
     result = CalibrationResult(
         T_bias=B,
         covariance=cov,
-        T_ref_objects=X,
+        T_ref_objects=T_ref_objects,
         arm=arm,
         singular_values=s,
         unobservable=tuple(directions),
-        residuals=tuple(residuals),
-        iterations=int(optimizer.iterations()),
-        cost=float(graph.error(solution)),
+        residuals=residuals,
+        iterations=iterations,
+        cost=0.5 * total_chi2,
+        total_chi2=total_chi2,
+        total_dof=dof,
+        total_p_value=float(special.chdtrc(dof, total_chi2)) if dof > 0 else 1.0,
     )
     if directions and on_unobservable == "raise":
         raise UnobservableBiasError(

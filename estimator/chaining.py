@@ -11,6 +11,17 @@ where ``T_world_holder[k]`` is the holding hand's jaw pose when grasp ``k`` is m
 ``T_ref_grasp[0] = T_world_grasp[0]`` (the reference frame is the world frame at grasp 1).
 The same holds for commanded poses. Poses measured in each arm's own base frame are first
 brought to the world frame with that arm's base pose.
+
+Noise. Every chained pose composes the previous chained pose with the holder reading, so the
+reading errors of all earlier grasps and holder readings, all six components of them (the free
+slide and spin of one grasp land in the pinned components of the next), enter every later
+observation: the chained observations carry correlated noise, which the static-frame
+estimators (independent noise on each grasp's pinned components) ignore. When the readings'
+noise matters, use :func:`estimator.estimate_handover` (and
+:func:`estimator.calibrate_handover_bias` for an arm's base bias) on the raw readings: measured
+with 0.2 mm / 0.1 deg per reading axis, the chain + ``gtsam`` path has NEES ~29 instead of 6. A
+bias of one arm's base pose does not survive the chaining as the static left transform that
+:func:`estimator.calibrate_arm_bias` fits either.
 """
 
 from __future__ import annotations
@@ -65,7 +76,9 @@ def chain_handovers(
             ``None`` when every pose is already in one world frame.
 
     Returns:
-        One :class:`GraspObservation` per grasp, in the world frame at the time of grasp 1.
+        One :class:`GraspObservation` per grasp, in the world frame at the time of grasp 1. Their
+        noise is correlated across grasps (module docstring): for carried objects with noisy
+        readings prefer :func:`estimator.estimate_handover`.
 
     Raises:
         InvalidObservationError: A grasp after the first without ``T_base_holder``, an arm with

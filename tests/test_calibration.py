@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -11,6 +12,7 @@ from scipy.spatial.transform import Rotation
 from estimator import se3
 from estimator.calibration import (
     CalibrationError,
+    InconsistentBiasModelError,
     UnobservableBiasError,
     apply_arm_bias,
     bias_residual,
@@ -154,3 +156,25 @@ def test_bad_input_raises_named_errors(rng):
         calibrate_arm_bias(trials, arm="c")
     with pytest.raises(CalibrationError, match="on_unobservable"):
         calibrate_arm_bias(trials, on_unobservable="ignore")
+
+
+def test_data_that_do_not_fit_the_static_model_raise_unless_flagged(rng):
+    # A 2 deg pad-tilt slip of one grasp (the tilts are redundant, unlike a triplet's
+    # offsets) in noisy trials: far beyond 0.1 deg of noise.
+    trials = [list(t) for t in _trials(QUAD, 10, rng, vary=True)]
+    o = trials[3][2]
+    slip = se3.exp(np.r_[math.radians(2.0), 0.0, 0.0, 0.0, 0.0, 0.0])
+    trials[3][2] = replace(o, T_ref_grasp=o.T_ref_grasp @ slip)
+    with pytest.raises(InconsistentBiasModelError, match="static-object bias model") as info:
+        calibrate_arm_bias(trials)
+    assert info.value.result.total_p_value < 1e-6
+    res = calibrate_arm_bias(trials, on_inconsistent="flag")
+    assert not res.consistent and res.total_dof == 3 * 40 - 6 * 10 - 6
+    with pytest.raises(CalibrationError, match="on_inconsistent"):
+        calibrate_arm_bias(trials, on_inconsistent="ignore")
+
+
+def test_consistent_data_pass_the_global_test(rng):
+    res = calibrate_arm_bias(_trials(QUAD, 10, rng, vary=True))
+    assert res.consistent and res.total_dof == 54
+    assert res.total_chi2 == pytest.approx(2.0 * res.cost)
