@@ -58,11 +58,21 @@ class RegraspLog:
         T_ref_object_true: ``(4, 4)`` ground truth in the reference frame, when known
             (simulation), else ``None``.
         metadata: Free-form information (object name, robot, date, seed...).
+        measured: For an ``"arm_base"`` file, the raw per-arm readings as
+            :class:`estimator.MeasuredGrasp` (for :func:`estimator.estimate_handover`), else
+            ``None``.
+        T_world_base: For an ``"arm_base"`` file, each arm's ``(4, 4)`` base pose, else ``None``.
+        reading_sigmas: For an ``"arm_base"`` file, the 6-DoF std of every jaw reading
+            ``(translation m, rotation rad)`` if the file gives it (``"reading_sigma"``), else
+            ``None``.
     """
 
     observations: tuple[GraspObservation, ...]
     T_ref_object_true: np.ndarray | None = None
     metadata: dict[str, Any] = field(default_factory=dict)
+    measured: tuple[MeasuredGrasp, ...] | None = None
+    T_world_base: dict[str, np.ndarray] | None = None
+    reading_sigmas: tuple[float, float] | None = None
 
 
 class _Obj(dict):
@@ -158,6 +168,8 @@ def loads_log(text: str) -> RegraspLog:
             f"\"rad\"}} (convert the poses to metres and radians), got {units!r}"
         )
     frame = _get(root, "frame", "log")
+    raw: tuple[tuple[MeasuredGrasp, ...], dict[str, np.ndarray]] | None = None
+    reading_sigmas: tuple[float, float] | None = None
     grasps = _get(root, "grasps", "log")
     if not isinstance(grasps, list) or not grasps:
         raise LogFormatError(f"{_where(root, 'log')}: field 'grasps' must be a non-empty list")
@@ -215,6 +227,13 @@ def loads_log(text: str) -> RegraspLog:
                 **sigmas(g, path),
             ))
         observations = chain_handovers(measured, bases)
+        raw = (tuple(measured), bases)
+        sigma = root.get("reading_sigma")
+        if sigma is not None:
+            if not isinstance(sigma, dict):
+                raise LogFormatError(f"field 'reading_sigma' must be an object, got {sigma!r}")
+            reading_sigmas = (_positive(sigma, "translation", "reading_sigma", 0.0),
+                              _positive(sigma, "rotation", "reading_sigma", 0.0))
     else:
         raise LogFormatError(
             f"{_where(root, 'log')}: field 'frame' must be 'ref' or 'arm_base', got {frame!r}"
@@ -228,7 +247,10 @@ def loads_log(text: str) -> RegraspLog:
     metadata = root.get("metadata", {})
     if not isinstance(metadata, dict):
         raise LogFormatError(f"field 'metadata' must be an object, got {metadata!r}")
-    return RegraspLog(tuple(observations), T_true, dict(metadata))
+    return RegraspLog(tuple(observations), T_true, dict(metadata),
+                      measured=None if raw is None else raw[0],
+                      T_world_base=None if raw is None else raw[1],
+                      reading_sigmas=reading_sigmas)
 
 
 def load_log(path: str | os.PathLike[str]) -> RegraspLog:

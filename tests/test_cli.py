@@ -179,3 +179,35 @@ def test_robust_kernel_with_a_method_without_kernels_is_an_error(capsys, log_pat
 def test_negative_noise_is_reported_in_the_units_typed(capsys):
     code, _, err = _run(capsys, "compare", "--noise-mm", "-1", "--workers", "0")
     assert code == 2 and "--noise-mm must be >= 0, got -1.0" in err
+
+
+def test_estimate_handover_graph_on_an_arm_base_log(capsys, tmp_path, rng):
+    from test_handover_graph import TRIPLET, _simulate
+
+    measured, bases, objects, _ = _simulate(TRIPLET, rng)
+    doc = {
+        "format": "bimanual-regrasp-log", "version": 1, "frame": "arm_base",
+        "reading_sigma": {"translation": 2e-4, "rotation": math.radians(0.1)},
+        "arms": {n: {"T_world_base": T.tolist()} for n, T in bases.items()},
+        "grasps": [
+            {"arm": g.arm, "T_object_grasp": g.T_object_grasp.tolist(),
+             "T_base_grasp": g.T_base_grasp.tolist(),
+             **({} if g.T_base_holder is None else {"T_base_holder": g.T_base_holder.tolist()})}
+            for g in measured
+        ],
+    }
+    path = tmp_path / "arm_base.json"
+    path.write_text(json.dumps(doc))
+    code, out, _ = _run(capsys, "estimate", str(path), "--method", "handover_graph", "--json")
+    assert code == 0
+    (est,) = json.loads(out)["estimates"]
+    api = estimator.estimate_handover(measured, bases)
+    np.testing.assert_allclose(est["T_ref_object"], api.T_ref_object, atol=1e-12)
+    dp, dr = pose_error(objects[0], api.T_ref_object)
+    assert dp < 2e-3 and dr < math.radians(1.0)
+    code, _, err = _run(capsys, "estimate", str(path), "--method", "all")
+    assert code == 0
+    ref_log = tmp_path / "ref.json"
+    estimator.dump_log(ref_log, estimator.chain_handovers(measured, bases))
+    code, _, err = _run(capsys, "estimate", str(ref_log), "--method", "handover_graph")
+    assert code == 2 and "arm_base" in err

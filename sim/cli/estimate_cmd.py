@@ -26,7 +26,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("log", help="path of the JSON log (format bimanual-regrasp-log, version 1)")
     p.add_argument("--method", default="gtsam",
-                   help="estimator: paper, exact, gtsam, casadi, or 'all' (default: gtsam)")
+                   help="estimator: paper, exact, gtsam, casadi, handover_graph (per-arm "
+                   "'arm_base' logs: the raw readings on one factor graph), or 'all' "
+                   "(default: gtsam)")
     p.add_argument("--robust", default=None,
                    help="robust kernel for gtsam: huber, cauchy, tukey or gnc")
     p.add_argument("--json", action="store_true", help="print JSON instead of text")
@@ -67,13 +69,27 @@ def format_estimate(est: PoseEstimate, T_true: np.ndarray | None = None) -> str:
 def run(args: argparse.Namespace, out: IO[str]) -> int:
     """Run the subcommand; returns the exit code."""
     log = estimator.load_log(args.log)
-    methods = list(estimator.METHODS) if args.method == "all" else [args.method]
+    if args.method == "all":
+        methods = list(estimator.METHODS) + (["handover_graph"] if log.measured else [])
+    else:
+        methods = [args.method]
+    if "handover_graph" in methods and log.measured is None:
+        raise estimator.InvalidOptionError(
+            f"--method handover_graph needs a log with \"frame\": \"arm_base\" (the raw "
+            f"per-arm readings); {args.log} has the reference-frame layout"
+        )
     if args.robust and args.method not in ("gtsam", "all"):
         raise estimator.InvalidOptionError(
             f"--robust {args.robust} needs --method gtsam (or all), got --method {args.method}"
         )
     results = []
     for method in methods:
+        if method == "handover_graph":
+            sigmas = {} if log.reading_sigmas is None else {
+                "reading_sigma_translation": log.reading_sigmas[0],
+                "reading_sigma_rotation": log.reading_sigmas[1]}
+            results.append(estimator.estimate_handover(log.measured, log.T_world_base, **sigmas))
+            continue
         # With --method all, the kernel applies to gtsam, the only method that has kernels.
         kwargs = {"robust": args.robust} if args.robust and method == "gtsam" else {}
         results.append(estimator.estimate(log.observations, method=method, **kwargs))
