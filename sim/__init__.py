@@ -20,7 +20,14 @@ from sim.experiments import (
     sweep_slip,
     synthetic_grasps,
 )
-from sim.kinematic import KinematicConfig, KinematicTrial, free_part, simulate_grasps
+from sim.kinematic import (
+    HandoverReadings,
+    KinematicConfig,
+    KinematicTrial,
+    free_part,
+    simulate_grasps,
+    simulate_handover_readings,
+)
 
 #: Names that import MuJoCo, by the module that holds them: loaded on first use.
 _LAZY = {
@@ -42,6 +49,7 @@ __all__ = [
     "EpisodeConfig",
     "EpisodeResult",
     "GraspRecord",
+    "HandoverReadings",
     "KinematicConfig",
     "KinematicTrial",
     "MethodStats",
@@ -58,6 +66,7 @@ __all__ = [
     "run_monte_carlo",
     "run_table1",
     "simulate_grasps",
+    "simulate_handover_readings",
     "sweep_noise",
     "sweep_non_orthogonality",
     "sweep_slip",

@@ -18,11 +18,18 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from estimator import GraspObservation, se3
+from estimator import GraspObservation, MeasuredGrasp, se3
 from estimator.measurement import PINNED
 from sim.errors import SimConfigError
 
-__all__ = ["KinematicConfig", "KinematicTrial", "free_part", "simulate_grasps"]
+__all__ = [
+    "HandoverReadings",
+    "KinematicConfig",
+    "KinematicTrial",
+    "free_part",
+    "simulate_grasps",
+    "simulate_handover_readings",
+]
 
 
 @dataclass(frozen=True)
@@ -193,3 +200,109 @@ def simulate_grasps(
         T_ref_grasp_true=np.array(truths),
         T_ref_grasp_commanded=np.array(commands),
     )
+
+
+@dataclass(frozen=True, eq=False)
+class HandoverReadings:
+    """A carried-object regrasp sequence as two arms would log it, with the truth behind it.
+
+    Attributes:
+        measured: One :class:`estimator.MeasuredGrasp` per grasp: jaw readings in each arm's
+            base frame, and for ``k > 0`` the holding hand's reading when grasp ``k`` closed.
+        T_world_base: ``(4, 4)`` base pose of each arm *as believed* (the true one composed with
+            the bias, if any), metres.
+        T_world_base_true: The true base poses.
+        T_world_objects: ``(N, 4, 4)`` true object pose in the world at each grasp, metres.
+        T_world_jaws: ``(N, 4, 4)`` true conformed jaw pose in the world at each grasp.
+        trial: The underlying :class:`KinematicTrial` (object at rest in its reference frame).
+    """
+
+    measured: tuple[MeasuredGrasp, ...]
+    T_world_base: dict[str, np.ndarray]
+    T_world_base_true: dict[str, np.ndarray]
+    T_world_objects: np.ndarray
+    T_world_jaws: np.ndarray
+    trial: KinematicTrial
+
+
+def simulate_handover_readings(
+    T_object_grasps: np.ndarray,
+    rng: np.random.Generator,
+    T_world_base_true: dict[str, np.ndarray],
+    *,
+    T_world_object_placed: np.ndarray | None = None,
+    config: KinematicConfig | None = None,
+    reading_sigma_translation: float = 2e-4,
+    reading_sigma_rotation: float = math.radians(0.1),
+    carry_sigma_position: float = 0.1,
+    bias: tuple[str, np.ndarray] | None = None,
+) -> HandoverReadings:
+    """Simulate a handover sequence in which the holding hand carries the object between grasps.
+
+    The generative model of :func:`estimator.estimate_handover`: :func:`simulate_grasps` gives
+    the conformed jaws with the object at rest (pinned conformance noise from ``config``); before
+    each later grasp the holding hand carries the object by a random rigid motion (uniform
+    rotation, Gaussian translation of ``carry_sigma_position`` per axis); every base-frame
+    reading (grasp and holder) gets independent 6-DoF body noise. Arms alternate as in
+    ``config.arms``.
+
+    Args:
+        T_object_grasps: ``(N, 4, 4)`` planned jaw poses in the object frame, metres.
+        rng: Source of every random draw.
+        T_world_base_true: ``(4, 4)`` true base pose of each arm named in ``config.arms``.
+        T_world_object_placed: ``(4, 4)`` true object pose in the world before grasp 1 (default
+            a random orientation at ``(0.4, 0, 0.3)`` m).
+        config: Placement and conformance noise; default :class:`KinematicConfig`.
+        reading_sigma_translation: Std of each translation component of every reading, m.
+        reading_sigma_rotation: Std of each rotation component of every reading, rad.
+        carry_sigma_position: Std of each component of a carry's translation, m.
+        bias: ``(arm, T_bias)``: that arm's base is believed at ``T_bias @ T_world_base_true``.
+
+    Returns:
+        The :class:`HandoverReadings`.
+
+    Raises:
+        SimConfigError: A negative sigma, or an arm of ``config.arms`` with no base pose.
+    """
+    from scipy.spatial.transform import Rotation
+
+    cfg = config or KinematicConfig()
+    for name, value in (("reading_sigma_translation", reading_sigma_translation),
+                        ("reading_sigma_rotation", reading_sigma_rotation),
+                        ("carry_sigma_position", carry_sigma_position)):
+        if not (math.isfinite(value) and value >= 0):
+            raise SimConfigError(f"{name} must be >= 0, got {value!r}")
+    missing = sorted(set(cfg.arms) - set(T_world_base_true))
+    if missing:
+        raise SimConfigError(f"arms {missing} have no base pose in T_world_base_true")
+    if T_world_object_placed is None:
+        T_world_object_placed = se3.make_pose(Rotation.random(random_state=rng).as_matrix(),
+                                              [0.4, 0.0, 0.3])
+    trial = simulate_grasps(T_object_grasps, rng, T_ref_object_placed=T_world_object_placed,
+                            config=cfg)
+    sigma = np.r_[[reading_sigma_rotation] * 3, [reading_sigma_translation] * 3]
+
+    def read(arm: str, T_world_jaw: np.ndarray) -> np.ndarray:
+        noise = se3.exp(rng.normal(size=6) * sigma)
+        return se3.inverse(T_world_base_true[arm]) @ T_world_jaw @ noise
+
+    motion = np.eye(4)
+    measured, objects, jaws = [], [], []
+    for k, obs in enumerate(trial.observations):
+        arm, holder = cfg.arms[k % len(cfg.arms)], None
+        if k > 0:
+            # The object rides in the hand of grasp k-1 until grasp k closes.
+            motion = se3.make_pose(Rotation.random(random_state=rng).as_matrix(),
+                                   rng.normal(scale=carry_sigma_position, size=3)) @ motion
+            holding = cfg.arms[(k - 1) % len(cfg.arms)]
+            holder = read(holding, motion @ trial.observations[k - 1].T_ref_grasp)
+        objects.append(motion @ trial.T_ref_object_true)
+        jaws.append(motion @ obs.T_ref_grasp)
+        measured.append(MeasuredGrasp(obs.T_object_grasp, arm, read(arm, jaws[-1]), holder,
+                                      sigma_translation=obs.sigma_translation,
+                                      sigma_rotation=obs.sigma_rotation))
+    believed = dict(T_world_base_true)
+    if bias is not None:
+        believed[bias[0]] = bias[1] @ T_world_base_true[bias[0]]
+    return HandoverReadings(tuple(measured), believed, dict(T_world_base_true),
+                            np.array(objects), np.array(jaws), trial)

@@ -21,7 +21,7 @@ from estimator.handover_graph import (
     estimate_handover,
 )
 from planning.paper_grasps import jaw_frame, paper_grasps
-from sim.kinematic import KinematicConfig, simulate_grasps
+from sim.kinematic import KinematicConfig, simulate_handover_readings
 
 TRIPLET = paper_grasps("l_bar")
 #: Arms a, b, a, b: the L bar's triplet and a fourth grasp by b along grasp 1's axis.
@@ -38,39 +38,20 @@ SIG_T, SIG_R = 2e-4, math.radians(0.1)
 
 
 def _simulate(grasps, rng, *, noise=True, bias=None):
-    """One carried-object trial drawn from the estimator's generative model.
+    """One carried-object trial from the estimator's generative model (sim.kinematic).
 
-    The kinematic simulation gives the true conformed jaws in the frame of the object at rest
-    (with the pinned conformance noise when ``noise``); the holding hand then carries the
-    object by a random motion before each later grasp, and every base-frame reading (grasp and
-    holder) gets independent 6-DoF body noise. Returns the log, the believed bases, the true
-    world poses of the object ``(N, 4, 4)`` and of the jaws ``(N, 4, 4)``.
+    Returns the log, the believed bases, the true world poses of the object ``(N, 4, 4)`` and of
+    the jaws ``(N, 4, 4)``.
     """
     s = 1.0 if noise else 0.0
-    cfg = KinematicConfig(noise_translation=SIG_T * s, noise_rotation=SIG_R * s)
     R = Rotation.random(random_state=rng).as_matrix()
-    trial = simulate_grasps(grasps, rng, T_ref_object_placed=se3.make_pose(R, WORKSPACE),
-                            config=cfg)
-    sig = s * np.r_[[SIG_R] * 3, [SIG_T] * 3]
-
-    def read(arm, T_world_jaw):
-        return se3.inverse(BASES_TRUE[arm]) @ T_world_jaw @ se3.exp(rng.normal(size=6) * sig)
-
-    motion = np.eye(4)
-    log, objects, jaws = [], [], []
-    for k, o in enumerate(trial.observations):
-        arm, holder = "ab"[k % 2], None
-        if k > 0:
-            motion = se3.make_pose(Rotation.random(random_state=rng).as_matrix(),
-                                   rng.normal(scale=0.1, size=3)) @ motion
-            holder = read("ab"[(k - 1) % 2], motion @ trial.observations[k - 1].T_ref_grasp)
-        objects.append(motion @ trial.T_ref_object_true)
-        jaws.append(motion @ o.T_ref_grasp)
-        log.append(MeasuredGrasp(o.T_object_grasp, arm, read(arm, jaws[-1]), holder))
-    bases = dict(BASES_TRUE)
-    if bias is not None:
-        bases["b"] = bias @ BASES_TRUE["b"]
-    return log, bases, np.array(objects), np.array(jaws)
+    sim = simulate_handover_readings(
+        grasps, rng, BASES_TRUE, T_world_object_placed=se3.make_pose(R, WORKSPACE),
+        config=KinematicConfig(noise_translation=SIG_T * s, noise_rotation=SIG_R * s),
+        reading_sigma_translation=SIG_T * s, reading_sigma_rotation=SIG_R * s,
+        bias=None if bias is None else ("b", bias),
+    )
+    return list(sim.measured), sim.T_world_base, sim.T_world_objects, sim.T_world_jaws
 
 
 def _pose_err(T_true, T_est):

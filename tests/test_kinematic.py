@@ -9,6 +9,7 @@ from conftest import random_pose
 import estimator
 from estimator import se3
 from planning.paper_grasps import paper_grasps
+from sim.errors import SimError
 from sim.kinematic import KinematicConfig, free_part, simulate_grasps
 
 NOISE_FREE = KinematicConfig(noise_translation=0.0, noise_rotation=0.0)
@@ -81,3 +82,35 @@ def test_arms_alternate():
 def test_config_rejects_negative_noise():
     with pytest.raises(ValueError, match="noise_rotation must be >= 0, got -1"):
         KinematicConfig(noise_rotation=-1)
+
+
+def test_handover_readings_are_the_carried_sequence_of_the_trial(rng):
+    from scipy.spatial.transform import Rotation
+
+    import estimator
+    from sim.kinematic import simulate_handover_readings
+
+    bases = {"a": se3.make_pose(np.eye(3), [0.0, 0.3, 0.0]),
+             "b": se3.make_pose(Rotation.from_euler("z", 180, degrees=True).as_matrix(),
+                                [0.0, -0.3, 0.0])}
+    exact = simulate_handover_readings(paper_grasps("l_bar"), rng, bases, config=NOISE_FREE,
+                                       reading_sigma_translation=0.0,
+                                       reading_sigma_rotation=0.0)
+    # Chaining undoes the carrying: the observations are the trial's, in the world at grasp 1.
+    for o, t in zip(estimator.chain_handovers(exact.measured, exact.T_world_base),
+                    exact.trial.observations, strict=True):
+        np.testing.assert_allclose(o.T_ref_grasp, t.T_ref_grasp, atol=1e-12)
+    np.testing.assert_allclose(exact.T_world_objects[0], exact.trial.T_ref_object_true,
+                               atol=1e-15)
+    # The object moved between grasps, rigidly with the holding hand.
+    assert np.abs(exact.T_world_objects[1] - exact.T_world_objects[0]).max() > 1e-2
+    est = estimator.estimate_handover(exact.measured, exact.T_world_base)
+    xi = se3.log(se3.inverse(exact.T_world_objects[0]) @ est.T_ref_object)
+    assert np.abs(xi).max() < 1e-9
+    # A bias is on the believed base only.
+    T_bias = se3.exp([0.0, 0.0, 0.01, 0.002, 0.0, 0.0])
+    biased = simulate_handover_readings(paper_grasps("l_bar"), rng, bases, bias=("b", T_bias))
+    np.testing.assert_allclose(biased.T_world_base["b"], T_bias @ bases["b"])
+    np.testing.assert_array_equal(biased.T_world_base_true["b"], bases["b"])
+    with pytest.raises(SimError, match="arms \\['b'\\] have no base pose"):
+        simulate_handover_readings(paper_grasps("l_bar"), rng, {"a": bases["a"]})
