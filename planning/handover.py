@@ -9,6 +9,10 @@ for a (arm, grasp, handover pose) node are cached, so a node that failed once is
 
 Every configuration is exact analytic IK: ``cell.fk_tcp(arm, q_grasp) == T_world_object @
 T_object_grasp`` to rounding.
+
+The configuration, the plan and the error (:class:`~planning.plan.HandoverConfig`,
+:class:`~planning.plan.RegraspPlan`, ...) are defined in :mod:`planning.plan` and re-exported
+here.
 """
 
 from __future__ import annotations
@@ -19,14 +23,21 @@ import logging
 import time
 from collections import Counter
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import trimesh
 from scipy.spatial.transform import Rotation
 
 from planning.dual_arm import ArmState, DualArmCell, ObjectCollider
-from planning.errors import ConfigError, PlanningError
+from planning.errors import ConfigError
+from planning.plan import (
+    GraspStep,
+    HandoverConfig,
+    Motion,
+    NoHandoverPlanError,
+    RegraspPlan,
+)
 from planning.types import Grasp, Triplet
 from planning.ur_kinematics import closest_equivalent
 
@@ -42,161 +53,6 @@ __all__ = [
 ]
 
 _log = logging.getLogger(__name__)
-
-
-class NoHandoverPlanError(PlanningError):
-    """No triplet gave a feasible plan; ``counts`` says how many nodes failed at which stage.
-
-    Attributes:
-        counts: Stage name to number of failed nodes: ``"ik"`` (no IK branch in the limits),
-            ``"collision"`` (every branch of a single arm collides), ``"arms"`` (the two arms or
-            the object between them collide), ``"motion"`` (an interpolated motion collides).
-    """
-
-    def __init__(self, message: str, counts: dict[str, int]) -> None:
-        super().__init__(message)
-        self.counts = dict(counts)
-
-
-@dataclass(frozen=True)
-class HandoverConfig:
-    """Keyword configuration of :func:`plan_handover`.
-
-    Attributes:
-        approach_distance: Back-off of approach and retreat along the jaw's ``-z``, m.
-        lift_height: Lift of the object off the table after grasp 1, m (world ``+z``).
-        finger_clearance: Extra opening per side beyond the grasp width while approaching, m.
-        max_joint_step: Largest joint change between collision-checked motion samples, rad.
-        max_branch_jump: Largest joint change between a grasp and its approach on one IK
-            branch, rad (larger means the branch flipped near a singularity).
-        permute_groups: Also try the other five execution orders of each triplet's groups.
-        handover_poses: ``(P, 4, 4)`` candidate object poses in the world for the handovers, m;
-            ``None`` uses :func:`handover_poses` around the cell's handover centre.
-        max_expansions: Budget of search nodes before giving up.
-        clearance: Margin by which the gripper (body and fingers) must clear the object and
-            the other arm on every planned configuration, m. 0 plans with the cell's own
-            collision model, whose fingers are shrunk by ``cell.finger_margin`` so a resting
-            pad reads free: paths may then pass the object at any positive distance, which a
-            real object a few mm off its planned pose will not tolerate (measured in
-            simulation: an approach 0.7 mm from the diamond L knocked it out of the other
-            hand). Use with a small ``max_joint_step`` (e.g. 0.01 rad, ~4 mm of fingertip
-            travel at the UR3e's reach), or the checks miss thin corners between samples.
-    """
-
-    approach_distance: float = 0.06
-    lift_height: float = 0.10
-    finger_clearance: float = 0.006
-    max_joint_step: float = 0.15
-    max_branch_jump: float = 0.8
-    permute_groups: bool = True
-    handover_poses: np.ndarray | None = None
-    max_expansions: int = 20000
-    clearance: float = 0.0
-
-    def __post_init__(self) -> None:
-        for name in ("approach_distance", "lift_height", "max_joint_step", "max_branch_jump"):
-            if not getattr(self, name) > 0:
-                raise ConfigError(f"HandoverConfig.{name} must be > 0, got {getattr(self, name)!r}")
-        if self.finger_clearance < 0:
-            raise ConfigError(f"finger_clearance must be >= 0, got {self.finger_clearance!r}")
-        if not (np.isfinite(self.clearance) and self.clearance >= 0):
-            raise ConfigError(f"clearance must be >= 0 m, got {self.clearance!r}")
-        if self.max_expansions < 1:
-            raise ConfigError(f"max_expansions must be >= 1, got {self.max_expansions!r}")
-
-
-@dataclass(frozen=True, eq=False)
-class GraspStep:
-    """One grasp of the plan and the configurations around it.
-
-    Attributes:
-        arm: The arm that closes on the object in this step.
-        grasp: The grasp (``T_object_grasp`` in the object frame).
-        group_index: Index of the grasp's group in the triplet.
-        T_world_object: ``(4, 4)`` object pose assumed while this grasp closes, m.
-        width_open: Finger opening while approaching, m.
-        q_approach: ``(6,)`` rad, jaw backed off by the approach distance along its ``-z``.
-        q_grasp: ``(6,)`` rad, jaw at ``T_world_object @ grasp.T_object_grasp``.
-        q_retreat: ``(6,)`` rad, this arm right after closing: step 1 lifts the object off the
-            table; in a handover the receiver stays (``q_retreat == q_grasp``).
-        holder: The arm holding the object while this one grasps (``None``: the table).
-        q_holder: ``(6,)`` rad, the holder's configuration at ``T_world_object``, or ``None``.
-        q_holder_retreat: ``(6,)`` rad, the holder after opening, backed off along its jaw
-            ``-z``, or ``None``.
-    """
-
-    arm: str
-    grasp: Grasp
-    group_index: int
-    T_world_object: np.ndarray
-    width_open: float
-    q_approach: np.ndarray
-    q_grasp: np.ndarray
-    q_retreat: np.ndarray
-    holder: str | None = None
-    q_holder: np.ndarray | None = None
-    q_holder_retreat: np.ndarray | None = None
-
-
-@dataclass(frozen=True, eq=False)
-class Motion:
-    """A straight joint-space motion of one arm while the other stands still.
-
-    Attributes:
-        label: What the motion does (``"a: approach 1"``...).
-        arm: The moving arm.
-        q_from: ``(6,)`` start, rad.
-        q_to: ``(6,)`` end, rad.
-        width: The moving arm's finger opening, m.
-        carrying: The grasp by which the moving arm carries the object, or ``None``.
-        other: The standing arm.
-        q_other: ``(6,)`` its configuration, rad.
-        width_other: Its finger opening, m.
-        other_holds: The grasp by which the standing arm holds the object, or ``None``.
-        T_world_object: ``(4, 4)`` object pose at the start of the motion, m.
-        on_table: The object rests on the table during the motion (contact allowed).
-    """
-
-    label: str
-    arm: str
-    q_from: np.ndarray
-    q_to: np.ndarray
-    width: float
-    carrying: Grasp | None
-    other: str
-    q_other: np.ndarray
-    width_other: float
-    other_holds: Grasp | None
-    T_world_object: np.ndarray
-    on_table: bool = False
-
-
-@dataclass(frozen=True, eq=False)
-class RegraspPlan:
-    """A feasible three-grasp handover plan, ready to execute.
-
-    Attributes:
-        steps: The three grasps in execution order.
-        motions: Every motion of the plan, in order; finger closing/opening happens between
-            motions (an arm's width changes between consecutive motions).
-        triplet: The triplet the grasps come from.
-        group_order: Execution order of the triplet's groups.
-        T_world_object_table: ``(4, 4)`` the object's pose on the table, m.
-        q_home: Arm name to its ``(6,)`` start configuration, rad.
-        expansions: Search nodes expanded.
-        planning_time: Wall-clock search time, s.
-        failures: Failed-node counts per stage (see :class:`NoHandoverPlanError`).
-    """
-
-    steps: tuple[GraspStep, GraspStep, GraspStep]
-    motions: tuple[Motion, ...]
-    triplet: Triplet
-    group_order: tuple[int, int, int]
-    T_world_object_table: np.ndarray
-    q_home: dict[str, np.ndarray]
-    expansions: int = 0
-    planning_time: float = 0.0
-    failures: dict[str, int] = field(default_factory=dict)
 
 
 def handover_poses(

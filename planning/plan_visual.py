@@ -9,7 +9,7 @@ import trimesh
 
 from planning.dual_arm import DualArmCell
 from planning.errors import ConfigError
-from planning.handover import RegraspPlan
+from planning.plan import RegraspPlan
 from planning.robot_description import LINK_BODIES, link_capsules
 from planning.ur_kinematics import dh_link_frames
 

@@ -18,275 +18,44 @@ has conformed, ``ref = J1(t2)``. The object is fixed in it while ``a`` holds. Gr
 ``inv(J1(t2)) J2(t2)``; grasp 3 is chained through the hand that then holds the object,
 ``T_ref_g3 = T_ref_g2 inv(J2(t3)) J3(t3)``: valid as long as the object does not move in hand
 ``b`` between ``t2`` and ``t3``, which the episode checks (outcome ``SLIPPED`` otherwise).
+
+This module holds the simulation loop and the control sequence; the configuration and result
+types are defined in :mod:`sim.episode_types` and the planning and placement before the run in
+:mod:`sim.episode_setup`, both re-exported here.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import enum
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
 import trimesh
-from scipy.spatial.transform import Rotation
 
 import estimator
 from estimator import PINNED, GraspObservation, PoseEstimate
-from planning.antipodal import plan_grasps
 from planning.dual_arm import DualArmCell
 from planning.errors import PlanningError
-from planning.grouping import group_by_axis
-from planning.handover import RegraspPlan, plan_handover
-from planning.objects import diamond_l, l_bar
-from planning.triplets import rank_triplets
+from planning.plan import RegraspPlan
 from planning.ur_kinematics import URKinematics
 from sim.admittance import AdmittanceLaw, AdmittanceParams
 from sim.controller import CartesianAdmittance, Gripper, JointServo, external_wrench
-from sim.errors import SimConfigError
-from sim.mujoco_scene import (
-    ContactSettings,
-    SceneIndex,
-    body_pose,
-    cell_xml,
-    object_model,
-    site_pose,
+from sim.episode_setup import (
+    _mesh_of,
+    _motion_of,
+    _placement_error,
+    _unreachable,
+    plan_episode,
 )
+from sim.episode_types import EpisodeConfig, EpisodeResult, GraspRecord, Outcome
+from sim.errors import SimConfigError
+from sim.mujoco_scene import SceneIndex, body_pose, cell_xml, object_model, site_pose
 
 __all__ = ["EpisodeConfig", "EpisodeResult", "GraspRecord", "Outcome", "plan_episode",
            "run_episode"]
-
-
-class Outcome(enum.Enum):
-    """How an episode ended. Only ``SUCCESS`` comes with a full set of estimates."""
-
-    SUCCESS = "success"
-    PLAN_FAILED = "plan_failed"
-    IK_FAILED = "ik_failed"
-    NO_CONTACT = "no_contact"
-    ADMITTANCE_NOT_CONVERGED = "admittance_not_converged"
-    SLIPPED = "slipped"
-    DROPPED = "dropped"
-
-
-@dataclass(frozen=True)
-class EpisodeConfig:
-    """Keyword configuration of :func:`run_episode` (all SI).
-
-    Attributes:
-        placement_sigma_position: Std of the object's x and y placement error on the table, m.
-        placement_sigma_yaw: Std of its yaw error, rad.
-        admittance: Close grasps 2 and 3 under admittance (``False``: position control, for
-            comparison).
-        stiffness: Admittance stiffness along each TCP axis, N/m.
-        stiffness_rotation: Admittance stiffness about each TCP axis, N·m/rad.
-        mass: Admittance virtual mass, kg.
-        inertia: Admittance virtual rotational inertia, kg·m².
-        damping_ratio: Admittance damping ratio in translation.
-        damping_ratio_rotation: Admittance damping ratio in rotation.
-        grip_force: Finger force limit while closed, N.
-        finger_speed: Finger speed, m/s per finger.
-        joint_speed: Peak joint speed of the planned motions, rad/s.
-        min_motion_time: Shortest duration of a motion, s.
-        settle_time: Wait after each motion and gripper action, s.
-        close_timeout: Longest a closing may take before the outcome is decided, s.
-        converge_time: The admittance offset must stay at rest this long, s.
-        converge_speed: "At rest" along the jaw axis: offset speed below this, m/s.
-        converge_angular_speed: "At rest" in tilt: offset rate below this, rad/s.
-        slip_position: Largest object motion in the holding hand that is not a slip, m.
-        slip_rotation: Largest object rotation in the holding hand that is not a slip, rad.
-        contact: Solver and contact settings of the scene.
-        sigma_translation: Std the observations declare along the jaw axis, m.
-        sigma_rotation: Tilt std the observations declare, rad.
-        planner_samples: Surface samples of the antipodal grasp planner.
-        planning_clearance: Margin by which the gripper must clear the object on every
-            planned motion, m (:func:`plan_episode`).
-        ik_tolerance: Largest joint-space-solver miss that still counts as reached, m and rad
-            (norm of ``log6``): a plan configuration whose FK misses its planned jaw pose, or an
-            admittance target the damped least squares cannot follow, ends the episode with
-            ``IK_FAILED``.
-    """
-
-    placement_sigma_position: float = 0.002
-    placement_sigma_yaw: float = math.radians(1.5)
-    admittance: bool = True
-    stiffness: float = 200.0
-    stiffness_rotation: float = 2.0
-    mass: float = 2.0
-    inertia: float = 0.01
-    damping_ratio: float = 3.0
-    damping_ratio_rotation: float = 10.0
-    grip_force: float = 40.0
-    finger_speed: float = 0.05
-    joint_speed: float = 1.5
-    min_motion_time: float = 0.3
-    settle_time: float = 0.2
-    close_timeout: float = 3.0
-    converge_time: float = 0.1
-    converge_speed: float = 2e-4
-    converge_angular_speed: float = math.radians(0.2)
-    slip_position: float = 1e-3
-    slip_rotation: float = math.radians(0.5)
-    contact: ContactSettings = field(default_factory=ContactSettings)
-    sigma_translation: float = 2e-4
-    sigma_rotation: float = math.radians(0.1)
-    planner_samples: int = 600
-    planning_clearance: float = 2e-3
-    ik_tolerance: float = 1e-4
-
-    def __post_init__(self) -> None:
-        for f in dataclasses.fields(self):
-            v = getattr(self, f.name)
-            if isinstance(v, float) and not (math.isfinite(v) and v >= 0):
-                raise SimConfigError(f"EpisodeConfig.{f.name} must be finite and >= 0, got {v!r}")
-        for name in ("stiffness", "mass", "inertia", "grip_force", "joint_speed"):
-            if not getattr(self, name) > 0:
-                raise SimConfigError(f"EpisodeConfig.{name} must be > 0, got "
-                                     f"{getattr(self, name)!r}")
-
-
-@dataclass(frozen=True, eq=False)
-class GraspRecord:
-    """What one grasp did, measured and true, in the world frame.
-
-    Attributes:
-        arm: The closing arm.
-        mode: ``"position"`` or ``"admittance"``.
-        T_world_grasp: ``(4, 4)`` jaw pose from the joint encoders (FK) after closing, m.
-        T_world_grasp_commanded: ``(4, 4)`` FK of the planned joint configuration, m.
-        T_world_grasp_true: ``(4, 4)`` MuJoCo's TCP site pose after closing, m.
-        T_world_object_true: ``(4, 4)`` MuJoCo's object pose after closing, m.
-        times: ``(K,)`` simulation times of the closing phase, s.
-        wrenches: ``(K, 6)`` gravity-compensated wrench of the closing hand at its TCP
-            ``[torque N·m, force N]``, TCP frame.
-        width: Pad distance after closing (finger encoders), m.
-        holder_disturbance: ``(2,)`` motion of the object in the holding hand while this grasp
-            closed ``[m, rad]`` (zeros for grasp 1: the table holds it).
-        converged: Whether the closing (and admittance) came to rest within the timeout.
-        holder: The arm holding the object meanwhile (``None``: the table).
-        T_world_holder: ``(4, 4)`` the holder's jaw pose from its encoders after the closing,
-            or ``None``.
-        T_world_holder_true: ``(4, 4)`` MuJoCo's pose of the holder's TCP then, or ``None``.
-    """
-
-    arm: str
-    mode: str
-    T_world_grasp: np.ndarray
-    T_world_grasp_commanded: np.ndarray
-    T_world_grasp_true: np.ndarray
-    T_world_object_true: np.ndarray
-    times: np.ndarray
-    wrenches: np.ndarray
-    width: float
-    holder_disturbance: np.ndarray
-    converged: bool
-    holder: str | None = None
-    T_world_holder: np.ndarray | None = None
-    T_world_holder_true: np.ndarray | None = None
-
-    @property
-    def peak_force(self) -> float:
-        """Largest wrist force magnitude during the closing, N."""
-        return float(np.max(np.linalg.norm(self.wrenches[:, 3:], axis=1))) if len(
-            self.wrenches) else 0.0
-
-
-@dataclass(frozen=True, eq=False)
-class EpisodeResult:
-    """Everything an episode produced.
-
-    Attributes:
-        outcome: How it ended.
-        message: Why, in words (empty on success).
-        observations: Per completed grasp a :class:`estimator.GraspObservation`, in the
-            reference frame ``ref = J1(t2)`` (module docstring).
-        T_ref_object_true: ``(4, 4)`` MuJoCo's object pose in the reference frame at ``t2``
-            (identity-free truth: the TCP site and the object body), or ``None`` if grasp 2
-            never completed.
-        estimates: Method name to :class:`estimator.PoseEstimate`, every method of
-            :data:`estimator.METHODS` (empty unless three grasps completed).
-        grasps: Per completed grasp its :class:`GraspRecord`.
-        slip: ``(2,)`` object motion in hand ``b`` between ``t2`` and ``t3`` ``[m, rad]``.
-        T_world_object_placed: ``(4, 4)`` true table pose before grasp 1, m.
-        T_world_object_assumed: ``(4, 4)`` the planner's table pose, m.
-        plan: The executed :class:`planning.handover.RegraspPlan` (``None`` if planning failed).
-        sim_time: Simulated time, s.
-        wall_time: Wall-clock time of the simulation loop, s.
-        steps: Physics steps taken.
-    """
-
-    outcome: Outcome
-    message: str
-    observations: list[GraspObservation]
-    T_ref_object_true: np.ndarray | None
-    estimates: dict[str, PoseEstimate]
-    grasps: list[GraspRecord]
-    slip: np.ndarray
-    T_world_object_placed: np.ndarray
-    T_world_object_assumed: np.ndarray
-    plan: RegraspPlan | None
-    sim_time: float = 0.0
-    wall_time: float = 0.0
-    steps: int = 0
-
-
-def _mesh_of(obj: str | trimesh.Trimesh) -> trimesh.Trimesh:
-    if isinstance(obj, trimesh.Trimesh):
-        return obj
-    if obj == "l_bar":
-        return l_bar()
-    if obj == "diamond_l":
-        return diamond_l()
-    raise SimConfigError(f"obj must be 'l_bar', 'diamond_l' or a trimesh.Trimesh, got {obj!r}")
-
-
-def plan_episode(
-    mesh: trimesh.Trimesh, cell: DualArmCell, rng: np.random.Generator, *, samples: int = 600,
-    clearance: float = 2e-3,
-) -> tuple[RegraspPlan, np.ndarray]:
-    """Plan grasps, triplets and the handover for an object resting on its ``z = 0`` face.
-
-    Args:
-        mesh: Watertight mesh, metres, object frame.
-        cell: The two-arm cell the plan is for.
-        rng: Seeds the grasp sampler and the search order.
-        samples: Surface samples of the antipodal grasp planner.
-        clearance: Margin, m, by which the gripper (body and fingers) must clear the object on
-            every planned motion; 0 plans with ``cell`` and the planner's defaults. The
-            planner alone accepts paths that pass the object at any positive distance, and
-            the executed object pose differs from the planned one by the placement error
-            (mm): measured, a grasp-3 approach of the diamond L passing at 0.7 mm hit the
-            object (0.8 mm off its planned pose in hand ``b``) and knocked it out.
-
-    Returns:
-        The plan and the assumed table pose ``(4, 4)`` (object frame origin at the cell's pick
-        centre, axes of the world).
-
-    Raises:
-        PlanningError: When no grasp, triplet or handover plan exists.
-    """
-    T_table = np.eye(4)
-    T_table[:3, 3] = cell.pick_center
-    T_table[2, 3] = cell.table_top_z - float(mesh.bounds[0, 2])
-    groups = group_by_axis(plan_grasps(mesh, cell.gripper, rng, n_samples=samples))
-    # At the default 0.15 rad joint step a fingertip sweeps ~5 cm between checks and a
-    # diamond-L approach passed 1.2 mm *through* a corner: check every 0.01 rad with a margin.
-    checks = {"clearance": clearance, "max_joint_step": 0.01} if clearance > 0 else {}
-    plan = plan_handover(rank_triplets(groups), mesh, T_table, cell, rng, **checks)
-    return plan, T_table
-
-
-def _angle(R: np.ndarray) -> float:
-    return float(Rotation.from_matrix(R).magnitude())
-
-
-def _motion_of(T_a: np.ndarray, T_b: np.ndarray) -> np.ndarray:
-    """``[distance m, angle rad]`` between two poses."""
-    E = np.linalg.inv(T_a) @ T_b
-    return np.array([float(np.linalg.norm(E[:3, 3])), _angle(E[:3, :3])])
 
 
 class _EpisodeFailedError(Exception):
@@ -476,13 +245,15 @@ def run_episode(
             on its ``z = min`` face).
         seed: Seeds the planner and the placement error: same seed, same result.
         cell: The two-arm cell; default :class:`planning.dual_arm.DualArmCell`.
-        plan: A ``(plan, T_world_object_assumed)`` from :func:`plan_episode` to reuse (the
-            placement error is still drawn from ``seed``).
+        plan: A ``(plan, T_world_object_assumed)`` from
+            :func:`~sim.episode_setup.plan_episode` to reuse (the placement error is still
+            drawn from ``seed``).
         on_step: Called with ``(model, data)`` after every physics step (rendering, logging).
-        **config: Fields of :class:`EpisodeConfig`.
+        **config: Fields of :class:`~sim.episode_types.EpisodeConfig`.
 
     Returns:
-        The :class:`EpisodeResult`; failures are in its ``outcome``, never raised.
+        The :class:`~sim.episode_types.EpisodeResult`; failures are in its ``outcome``, never
+        raised.
 
     Raises:
         SimConfigError: On a bad ``obj``, an unknown option or a bad configuration value.
@@ -496,8 +267,7 @@ def run_episode(
     mesh = _mesh_of(obj)
     cell = cell or DualArmCell()
     rng = np.random.default_rng(seed)
-    placement = rng.normal(size=3) * [cfg.placement_sigma_position,
-                                      cfg.placement_sigma_position, cfg.placement_sigma_yaw]
+    T_err = _placement_error(rng, cfg.placement_sigma_position, cfg.placement_sigma_yaw)
     if plan is None:
         try:
             plan = plan_episode(mesh, cell, np.random.default_rng(seed),
@@ -507,11 +277,7 @@ def run_episode(
             return EpisodeResult(Outcome.PLAN_FAILED, str(exc), [], None, {}, [], np.zeros(2),
                                  T, T, None)
     regrasp, T_assumed = plan
-    T_err = np.eye(4)
-    T_err[:3, :3] = Rotation.from_rotvec([0.0, 0.0, placement[2]]).as_matrix()
-    T_err[:2, 3] = placement[:2]
-    # Error in the object frame (z up on the table): a slide in the table plane and a yaw about
-    # the object's own origin, not about the world's.
+    # The error is in the object frame (z up on the table): see _placement_error.
     T_placed = T_assumed @ T_err
     unreachable = _unreachable(regrasp, T_assumed, cell, cfg.ik_tolerance)
     if unreachable:
@@ -543,39 +309,6 @@ def run_episode(
     return EpisodeResult(outcome, message, observations, T_ref_true, estimates, records, slip,
                          T_placed, T_assumed, regrasp, float(runner.data.time), wall,
                          runner.steps)
-
-
-def _unreachable(plan: RegraspPlan, T_world_object: np.ndarray, cell: DualArmCell,
-                 tolerance: float) -> str:
-    """Why the plan's joint configurations cannot be executed in ``cell`` ("" if they can).
-
-    Every configuration must lie within the joint limits, and each grasp configuration must put
-    the jaw where the plan wants it: grasp 1 on the object at its assumed table pose, grasps 2
-    and 3 at their planned pose relative to the holding hand's planned configuration. A plan
-    made for another cell (other base poses, another tool offset) fails here instead of
-    driving the arms to wrong poses.
-    """
-    lower, upper = np.asarray(cell.params.lower), np.asarray(cell.params.upper)
-    configurations = [(m.label, m.arm, m.q_to) for m in plan.motions]
-    configurations += [(f"home {a}", a, q) for a, q in plan.q_home.items()]
-    for label, arm, q in configurations:
-        q = np.asarray(q, dtype=float)
-        inside = np.all(q >= lower - 1e-9) and np.all(q <= upper + 1e-9)
-        if not (np.all(np.isfinite(q)) and inside):
-            return (f"{label!r}: arm {arm!r} configuration {np.round(q, 4).tolist()} rad is "
-                    f"outside the joint limits")
-    steps = plan.steps
-    T_world_jaw = [T_world_object @ steps[0].grasp.T_object_grasp]
-    for k in (1, 2):
-        held = steps[k - 1].grasp.T_object_grasp
-        T_world_jaw.append(cell.fk_tcp(steps[k].holder, steps[k].q_holder) @ np.linalg.inv(held)
-                           @ steps[k].grasp.T_object_grasp)
-    for k, (step, T_want) in enumerate(zip(steps, T_world_jaw, strict=True), start=1):
-        miss = _motion_of(T_want, cell.fk_tcp(step.arm, step.q_grasp))
-        if float(np.hypot(*miss)) > tolerance:
-            return (f"grasp {k}: arm {step.arm!r} configuration reaches its planned jaw pose "
-                    f"only within {miss[0] * 1e3:.3f} mm / {math.degrees(miss[1]):.3f} deg")
-    return ""
 
 
 def _execute(r: _Runner, plan: RegraspPlan, cfg: EpisodeConfig,

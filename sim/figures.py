@@ -10,7 +10,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
-from sim.experiments import Sweep
+from sim.sweeps import Sweep
 
 __all__ = ["write_figures"]
 

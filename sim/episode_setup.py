@@ -1,0 +1,131 @@
+"""What a MuJoCo episode needs before the physics runs: mesh, plan, placement, plan check.
+
+:func:`plan_episode` plans grasps, triplets and the handover (``planning``) for an object resting
+on the table of a :class:`planning.dual_arm.DualArmCell`; the private helpers resolve the object
+name to a mesh, draw the seeded placement error the planner does not know, and check that a
+plan's configurations are executable in the cell. :func:`sim.episode.run_episode` calls them in
+that order; ``sim.episode`` re-exports :func:`plan_episode`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import trimesh
+from scipy.spatial.transform import Rotation
+
+from planning.antipodal import plan_grasps
+from planning.dual_arm import DualArmCell
+from planning.grouping import group_by_axis
+from planning.handover import plan_handover
+from planning.objects import diamond_l, l_bar
+from planning.plan import RegraspPlan
+from planning.triplets import rank_triplets
+from sim.errors import SimConfigError
+
+__all__ = ["plan_episode"]
+
+
+def _mesh_of(obj: str | trimesh.Trimesh) -> trimesh.Trimesh:
+    if isinstance(obj, trimesh.Trimesh):
+        return obj
+    if obj == "l_bar":
+        return l_bar()
+    if obj == "diamond_l":
+        return diamond_l()
+    raise SimConfigError(f"obj must be 'l_bar', 'diamond_l' or a trimesh.Trimesh, got {obj!r}")
+
+
+def plan_episode(
+    mesh: trimesh.Trimesh, cell: DualArmCell, rng: np.random.Generator, *, samples: int = 600,
+    clearance: float = 2e-3,
+) -> tuple[RegraspPlan, np.ndarray]:
+    """Plan grasps, triplets and the handover for an object resting on its ``z = 0`` face.
+
+    Args:
+        mesh: Watertight mesh, metres, object frame.
+        cell: The two-arm cell the plan is for.
+        rng: Seeds the grasp sampler and the search order.
+        samples: Surface samples of the antipodal grasp planner.
+        clearance: Margin, m, by which the gripper (body and fingers) must clear the object on
+            every planned motion; 0 plans with ``cell`` and the planner's defaults. The
+            planner alone accepts paths that pass the object at any positive distance, and
+            the executed object pose differs from the planned one by the placement error
+            (mm): measured, a grasp-3 approach of the diamond L passing at 0.7 mm hit the
+            object (0.8 mm off its planned pose in hand ``b``) and knocked it out.
+
+    Returns:
+        The plan and the assumed table pose ``(4, 4)`` (object frame origin at the cell's pick
+        centre, axes of the world).
+
+    Raises:
+        PlanningError: When no grasp, triplet or handover plan exists.
+    """
+    T_table = np.eye(4)
+    T_table[:3, 3] = cell.pick_center
+    T_table[2, 3] = cell.table_top_z - float(mesh.bounds[0, 2])
+    groups = group_by_axis(plan_grasps(mesh, cell.gripper, rng, n_samples=samples))
+    # At the default 0.15 rad joint step a fingertip sweeps ~5 cm between checks and a
+    # diamond-L approach passed 1.2 mm *through* a corner: check every 0.01 rad with a margin.
+    checks = {"clearance": clearance, "max_joint_step": 0.01} if clearance > 0 else {}
+    plan = plan_handover(rank_triplets(groups), mesh, T_table, cell, rng, **checks)
+    return plan, T_table
+
+
+def _angle(R: np.ndarray) -> float:
+    return float(Rotation.from_matrix(R).magnitude())
+
+
+def _motion_of(T_a: np.ndarray, T_b: np.ndarray) -> np.ndarray:
+    """``[distance m, angle rad]`` between two poses."""
+    E = np.linalg.inv(T_a) @ T_b
+    return np.array([float(np.linalg.norm(E[:3, 3])), _angle(E[:3, :3])])
+
+
+def _placement_error(rng: np.random.Generator, sigma_position: float, sigma_yaw: float
+                     ) -> np.ndarray:
+    """A seeded placement error ``(4, 4)`` in the object frame, m: x, y slide and yaw.
+
+    The object frame's z is up on the table, so this is a slide in the table plane and a yaw
+    about the object's own origin, not about the world's: the placed pose is
+    ``T_world_object_assumed @ T_err``.
+    """
+    placement = rng.normal(size=3) * [sigma_position, sigma_position, sigma_yaw]
+    T_err = np.eye(4)
+    T_err[:3, :3] = Rotation.from_rotvec([0.0, 0.0, placement[2]]).as_matrix()
+    T_err[:2, 3] = placement[:2]
+    return T_err
+
+
+def _unreachable(plan: RegraspPlan, T_world_object: np.ndarray, cell: DualArmCell,
+                 tolerance: float) -> str:
+    """Why the plan's joint configurations cannot be executed in ``cell`` ("" if they can).
+
+    Every configuration must lie within the joint limits, and each grasp configuration must put
+    the jaw where the plan wants it: grasp 1 on the object at its assumed table pose, grasps 2
+    and 3 at their planned pose relative to the holding hand's planned configuration. A plan
+    made for another cell (other base poses, another tool offset) fails here instead of
+    driving the arms to wrong poses.
+    """
+    lower, upper = np.asarray(cell.params.lower), np.asarray(cell.params.upper)
+    configurations = [(m.label, m.arm, m.q_to) for m in plan.motions]
+    configurations += [(f"home {a}", a, q) for a, q in plan.q_home.items()]
+    for label, arm, q in configurations:
+        q = np.asarray(q, dtype=float)
+        inside = np.all(q >= lower - 1e-9) and np.all(q <= upper + 1e-9)
+        if not (np.all(np.isfinite(q)) and inside):
+            return (f"{label!r}: arm {arm!r} configuration {np.round(q, 4).tolist()} rad is "
+                    f"outside the joint limits")
+    steps = plan.steps
+    T_world_jaw = [T_world_object @ steps[0].grasp.T_object_grasp]
+    for k in (1, 2):
+        held = steps[k - 1].grasp.T_object_grasp
+        T_world_jaw.append(cell.fk_tcp(steps[k].holder, steps[k].q_holder) @ np.linalg.inv(held)
+                           @ steps[k].grasp.T_object_grasp)
+    for k, (step, T_want) in enumerate(zip(steps, T_world_jaw, strict=True), start=1):
+        miss = _motion_of(T_want, cell.fk_tcp(step.arm, step.q_grasp))
+        if float(np.hypot(*miss)) > tolerance:
+            return (f"grasp {k}: arm {step.arm!r} configuration reaches its planned jaw pose "
+                    f"only within {miss[0] * 1e3:.3f} mm / {math.degrees(miss[1]):.3f} deg")
+    return ""

@@ -1,0 +1,197 @@
+"""The value objects of a MuJoCo regrasp episode: its configuration, outcome and records.
+
+:func:`sim.episode.run_episode` takes the fields of :class:`EpisodeConfig` and returns an
+:class:`EpisodeResult`: the :class:`Outcome`, one :class:`GraspRecord` per completed grasp
+(measured and true poses, wrenches), the observations and the estimates. They are defined here,
+apart from the simulation loop, so that reports (``sim.table1``, ``sim.render``) can read results
+without the control code; ``sim.episode`` re-exports them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from estimator import GraspObservation, PoseEstimate
+from planning.plan import RegraspPlan
+from sim.errors import SimConfigError
+from sim.mujoco_scene import ContactSettings
+
+__all__ = ["EpisodeConfig", "EpisodeResult", "GraspRecord", "Outcome"]
+
+
+class Outcome(enum.Enum):
+    """How an episode ended. Only ``SUCCESS`` comes with a full set of estimates."""
+
+    SUCCESS = "success"
+    PLAN_FAILED = "plan_failed"
+    IK_FAILED = "ik_failed"
+    NO_CONTACT = "no_contact"
+    ADMITTANCE_NOT_CONVERGED = "admittance_not_converged"
+    SLIPPED = "slipped"
+    DROPPED = "dropped"
+
+
+@dataclass(frozen=True)
+class EpisodeConfig:
+    """Keyword configuration of :func:`sim.episode.run_episode` (all SI).
+
+    Attributes:
+        placement_sigma_position: Std of the object's x and y placement error on the table, m.
+        placement_sigma_yaw: Std of its yaw error, rad.
+        admittance: Close grasps 2 and 3 under admittance (``False``: position control, for
+            comparison).
+        stiffness: Admittance stiffness along each TCP axis, N/m.
+        stiffness_rotation: Admittance stiffness about each TCP axis, N·m/rad.
+        mass: Admittance virtual mass, kg.
+        inertia: Admittance virtual rotational inertia, kg·m².
+        damping_ratio: Admittance damping ratio in translation.
+        damping_ratio_rotation: Admittance damping ratio in rotation.
+        grip_force: Finger force limit while closed, N.
+        finger_speed: Finger speed, m/s per finger.
+        joint_speed: Peak joint speed of the planned motions, rad/s.
+        min_motion_time: Shortest duration of a motion, s.
+        settle_time: Wait after each motion and gripper action, s.
+        close_timeout: Longest a closing may take before the outcome is decided, s.
+        converge_time: The admittance offset must stay at rest this long, s.
+        converge_speed: "At rest" along the jaw axis: offset speed below this, m/s.
+        converge_angular_speed: "At rest" in tilt: offset rate below this, rad/s.
+        slip_position: Largest object motion in the holding hand that is not a slip, m.
+        slip_rotation: Largest object rotation in the holding hand that is not a slip, rad.
+        contact: Solver and contact settings of the scene.
+        sigma_translation: Std the observations declare along the jaw axis, m.
+        sigma_rotation: Tilt std the observations declare, rad.
+        planner_samples: Surface samples of the antipodal grasp planner.
+        planning_clearance: Margin by which the gripper must clear the object on every
+            planned motion, m (:func:`sim.episode_setup.plan_episode`).
+        ik_tolerance: Largest joint-space-solver miss that still counts as reached, m and rad
+            (norm of ``log6``): a plan configuration whose FK misses its planned jaw pose, or an
+            admittance target the damped least squares cannot follow, ends the episode with
+            ``IK_FAILED``.
+    """
+
+    placement_sigma_position: float = 0.002
+    placement_sigma_yaw: float = math.radians(1.5)
+    admittance: bool = True
+    stiffness: float = 200.0
+    stiffness_rotation: float = 2.0
+    mass: float = 2.0
+    inertia: float = 0.01
+    damping_ratio: float = 3.0
+    damping_ratio_rotation: float = 10.0
+    grip_force: float = 40.0
+    finger_speed: float = 0.05
+    joint_speed: float = 1.5
+    min_motion_time: float = 0.3
+    settle_time: float = 0.2
+    close_timeout: float = 3.0
+    converge_time: float = 0.1
+    converge_speed: float = 2e-4
+    converge_angular_speed: float = math.radians(0.2)
+    slip_position: float = 1e-3
+    slip_rotation: float = math.radians(0.5)
+    contact: ContactSettings = field(default_factory=ContactSettings)
+    sigma_translation: float = 2e-4
+    sigma_rotation: float = math.radians(0.1)
+    planner_samples: int = 600
+    planning_clearance: float = 2e-3
+    ik_tolerance: float = 1e-4
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, float) and not (math.isfinite(v) and v >= 0):
+                raise SimConfigError(f"EpisodeConfig.{f.name} must be finite and >= 0, got {v!r}")
+        for name in ("stiffness", "mass", "inertia", "grip_force", "joint_speed"):
+            if not getattr(self, name) > 0:
+                raise SimConfigError(f"EpisodeConfig.{name} must be > 0, got "
+                                     f"{getattr(self, name)!r}")
+
+
+@dataclass(frozen=True, eq=False)
+class GraspRecord:
+    """What one grasp did, measured and true, in the world frame.
+
+    Attributes:
+        arm: The closing arm.
+        mode: ``"position"`` or ``"admittance"``.
+        T_world_grasp: ``(4, 4)`` jaw pose from the joint encoders (FK) after closing, m.
+        T_world_grasp_commanded: ``(4, 4)`` FK of the planned joint configuration, m.
+        T_world_grasp_true: ``(4, 4)`` MuJoCo's TCP site pose after closing, m.
+        T_world_object_true: ``(4, 4)`` MuJoCo's object pose after closing, m.
+        times: ``(K,)`` simulation times of the closing phase, s.
+        wrenches: ``(K, 6)`` gravity-compensated wrench of the closing hand at its TCP
+            ``[torque N·m, force N]``, TCP frame.
+        width: Pad distance after closing (finger encoders), m.
+        holder_disturbance: ``(2,)`` motion of the object in the holding hand while this grasp
+            closed ``[m, rad]`` (zeros for grasp 1: the table holds it).
+        converged: Whether the closing (and admittance) came to rest within the timeout.
+        holder: The arm holding the object meanwhile (``None``: the table).
+        T_world_holder: ``(4, 4)`` the holder's jaw pose from its encoders after the closing,
+            or ``None``.
+        T_world_holder_true: ``(4, 4)`` MuJoCo's pose of the holder's TCP then, or ``None``.
+    """
+
+    arm: str
+    mode: str
+    T_world_grasp: np.ndarray
+    T_world_grasp_commanded: np.ndarray
+    T_world_grasp_true: np.ndarray
+    T_world_object_true: np.ndarray
+    times: np.ndarray
+    wrenches: np.ndarray
+    width: float
+    holder_disturbance: np.ndarray
+    converged: bool
+    holder: str | None = None
+    T_world_holder: np.ndarray | None = None
+    T_world_holder_true: np.ndarray | None = None
+
+    @property
+    def peak_force(self) -> float:
+        """Largest wrist force magnitude during the closing, N."""
+        return float(np.max(np.linalg.norm(self.wrenches[:, 3:], axis=1))) if len(
+            self.wrenches) else 0.0
+
+
+@dataclass(frozen=True, eq=False)
+class EpisodeResult:
+    """Everything an episode produced.
+
+    Attributes:
+        outcome: How it ended.
+        message: Why, in words (empty on success).
+        observations: Per completed grasp a :class:`estimator.GraspObservation`, in the
+            reference frame ``ref = J1(t2)`` (see :mod:`sim.episode`).
+        T_ref_object_true: ``(4, 4)`` MuJoCo's object pose in the reference frame at ``t2``
+            (identity-free truth: the TCP site and the object body), or ``None`` if grasp 2
+            never completed.
+        estimates: Method name to :class:`estimator.PoseEstimate`, every method of
+            :data:`estimator.METHODS` (empty unless three grasps completed).
+        grasps: Per completed grasp its :class:`GraspRecord`.
+        slip: ``(2,)`` object motion in hand ``b`` between ``t2`` and ``t3`` ``[m, rad]``.
+        T_world_object_placed: ``(4, 4)`` true table pose before grasp 1, m.
+        T_world_object_assumed: ``(4, 4)`` the planner's table pose, m.
+        plan: The executed :class:`planning.plan.RegraspPlan` (``None`` if planning failed).
+        sim_time: Simulated time, s.
+        wall_time: Wall-clock time of the simulation loop, s.
+        steps: Physics steps taken.
+    """
+
+    outcome: Outcome
+    message: str
+    observations: list[GraspObservation]
+    T_ref_object_true: np.ndarray | None
+    estimates: dict[str, PoseEstimate]
+    grasps: list[GraspRecord]
+    slip: np.ndarray
+    T_world_object_placed: np.ndarray
+    T_world_object_assumed: np.ndarray
+    plan: RegraspPlan | None
+    sim_time: float = 0.0
+    wall_time: float = 0.0
+    steps: int = 0

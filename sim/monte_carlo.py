@@ -1,0 +1,343 @@
+"""Monte Carlo comparison of every estimator on kinematic-model regrasp sequences.
+
+Each trial simulates a regrasp sequence with the kinematic model (random object pose in the
+workspace, random placement error, measurement noise), runs every method of
+:data:`estimator.METHODS` on it and records the error against the truth. Per method the result
+gives the RMSE of position (m) and rotation (rad), its ratio to the Cramér–Rao bound (CRLB: the
+inverse Fisher information at the truth, :func:`estimator.information.information_matrix` with
+the true noise), the mean NEES for methods that give a covariance (6 when consistent), the
+median run time, and for slip experiments the detection and identification rates.
+
+Reproducibility: trials run in chunks of ``chunk_size``; chunk ``i`` draws from
+``np.random.SeedSequence(seed).spawn(n_chunks)[i]``, so the numbers (not the run times) are the
+same in-process and on any ``concurrent.futures.Executor``.
+
+The sweeps over one parameter are in :mod:`sim.sweeps`, the text tables in :mod:`sim.report`
+and the full comparison with its CLI in :mod:`sim.experiments`.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import logging
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, replace
+
+import numpy as np
+from scipy import stats
+from scipy.spatial.transform import Rotation
+
+import estimator
+from estimator import se3
+from estimator.information import information_matrix
+from planning.paper_grasps import jaw_frame, paper_grasps
+from sim.errors import SimConfigError
+from sim.kinematic import KinematicConfig, simulate_grasps
+
+__all__ = [
+    "MethodStats",
+    "MonteCarloConfig",
+    "MonteCarloResult",
+    "resolve_grasps",
+    "run_monte_carlo",
+    "synthetic_grasps",
+]
+
+_LOG = logging.getLogger(__name__)
+_DEFAULT_SIGMA_T = 2e-4
+_DEFAULT_SIGMA_R = math.radians(0.1)
+
+
+@dataclass(frozen=True)
+class MonteCarloConfig:
+    """What one Monte Carlo run simulates.
+
+    Attributes:
+        n_trials: Number of simulated regrasp sequences.
+        noise_translation: Std of the measured jaw offset, m (0: noise-free).
+        noise_rotation: Std of each measured pad tilt, rad (0: noise-free).
+        placement_sigma_position: Std of the planner's object position error, m.
+        placement_sigma_rotation: Std of the planner's object rotation error, rad.
+        workspace_center: ``(3,)`` centre of the random object positions, m, reference frame.
+        workspace_half_width: Object positions are uniform in a cube of this half width, m.
+        methods: Method names to run; ``None``: every method in :data:`estimator.METHODS`.
+        slip_index: Grasp whose measurement slips, or ``None``.
+        slip_rotation: Tilt of the slip about the jaw's x axis, rad.
+        slip_translation: Offset of the slip along the jaw axis (y), m.
+        confidence: Confidence of the fallback chi-square slip test.
+        chunk_size: Trials per chunk (the unit of parallel work and of seeding).
+        seed: Root seed.
+    """
+
+    n_trials: int = 100
+    noise_translation: float = _DEFAULT_SIGMA_T
+    noise_rotation: float = _DEFAULT_SIGMA_R
+    placement_sigma_position: float = 0.005
+    placement_sigma_rotation: float = math.radians(3.0)
+    workspace_center: tuple[float, float, float] = (0.4, 0.0, 0.3)
+    workspace_half_width: float = 0.1
+    methods: tuple[str, ...] | None = None
+    slip_index: int | None = None
+    slip_rotation: float = 0.0
+    slip_translation: float = 0.0
+    confidence: float = 0.99
+    chunk_size: int = 25
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.n_trials < 1 or self.chunk_size < 1:
+            raise SimConfigError(
+                f"n_trials and chunk_size must be >= 1, got {self.n_trials}, {self.chunk_size}"
+            )
+        if self.noise_translation < 0 or self.noise_rotation < 0:
+            raise SimConfigError(
+                f"noise must be >= 0, got {self.noise_translation!r}, {self.noise_rotation!r}"
+            )
+
+
+@dataclass(frozen=True)
+class MethodStats:
+    """One method's figures over a Monte Carlo run (SI units; NaN where undefined).
+
+    Attributes:
+        method: Method name.
+        n_ok: Trials the method solved.
+        n_failed: Trials it raised an :class:`estimator.EstimatorError` on.
+        rmse_position: RMSE of the object origin, m.
+        rmse_rotation: RMSE of the rotation angle, rad.
+        crlb_position: Bound on ``rmse_position``: ``sqrt`` of the trial mean of the trace of
+            the CRLB's translation block, m.
+        crlb_rotation: The same for rotation, rad.
+        ratio_position: ``rmse_position / crlb_position`` (NaN when the bound is 0).
+        ratio_rotation: ``rmse_rotation / crlb_rotation``.
+        nees_mean: Mean normalised estimation error squared (6 dof), or NaN without covariance.
+        runtime_median: Median wall time of one estimate, s.
+        detection_rate: Fraction of trials in which a slip was detected.
+        identification_rate: Fraction in which the slipped grasp was the one flagged.
+    """
+
+    method: str
+    n_ok: int
+    n_failed: int
+    rmse_position: float
+    rmse_rotation: float
+    crlb_position: float
+    crlb_rotation: float
+    ratio_position: float
+    ratio_rotation: float
+    nees_mean: float
+    runtime_median: float
+    detection_rate: float
+    identification_rate: float
+
+
+@dataclass(frozen=True)
+class MonteCarloResult:
+    """A Monte Carlo run: its configuration and one :class:`MethodStats` per method."""
+
+    config: MonteCarloConfig
+    stats: tuple[MethodStats, ...]
+
+    def __getitem__(self, method: str) -> MethodStats:
+        """The statistics of ``method``."""
+        for s in self.stats:
+            if s.method == method:
+                return s
+        raise KeyError(f"no method {method!r} in this result: {[s.method for s in self.stats]}")
+
+
+def synthetic_grasps(alpha_deg: float = 90.0, *, fourth: bool = False) -> np.ndarray:
+    """Jaw frames on a generic ~0.15 m object: axes z, x, and one at ``alpha_deg`` from x.
+
+    Grasp 1's axis is orthogonal to the others (as the paper's sequential derivation assumes);
+    grasps 2 and 3 are ``alpha_deg`` apart (90: orthogonal triplet; the diamond L is 75). The
+    optional fourth grasp has the oblique axis ``(1, 1, 1)/sqrt(3)``, so that every grasp's
+    offset is checked by the others.
+
+    Returns:
+        ``(3, 4, 4)`` or ``(4, 4, 4) float``, ``T_object_grasp``, object frame, metres.
+
+    Raises:
+        ValueError: ``alpha_deg`` outside ``(0, 90]``.
+    """
+    if not 0.0 < alpha_deg <= 90.0:
+        raise SimConfigError(f"alpha_deg must be in (0, 90], got {alpha_deg!r}")
+    a = math.radians(alpha_deg)
+    grasps = [
+        jaw_frame([0.0, -0.07, 0.0], [0.0, 0.0, 1.0], [-1.0, 0.0, 0.0]),
+        jaw_frame([0.0, 0.0, 0.07], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]),
+        jaw_frame([0.03, 0.03, 0.03], [math.cos(a), math.sin(a), 0.0], [0.0, 0.0, -1.0]),
+    ]
+    if fourth:
+        grasps.append(jaw_frame([0.0, -0.03, 0.02], [1.0, 1.0, 1.0], [1.0, -1.0, 0.0]))
+    return np.array(grasps)
+
+
+def resolve_grasps(obj: str | np.ndarray) -> np.ndarray:
+    """``(N, 4, 4)`` planned grasps from a paper object name or an array of jaw frames."""
+    if isinstance(obj, str):
+        return paper_grasps(obj)
+    grasps = np.asarray(obj, dtype=float)
+    if grasps.ndim != 3 or grasps.shape[1:] != (4, 4):
+        raise SimConfigError(f"grasps must have shape (N, 4, 4), got {grasps.shape}")
+    return grasps
+
+
+def _declared(noise: float, default: float) -> float:
+    return noise if noise > 0 else default
+
+
+def _detect(est: estimator.PoseEstimate, slip_index: int, confidence: float) -> tuple[bool, bool]:
+    diag = est.info.get("diagnostics")
+    if diag is not None:
+        flagged = tuple(diag.flagged)
+        return bool(flagged), slip_index in flagged
+    chi2 = est.chi2
+    dof = 3 * chi2.size - 6
+    if dof <= 0:
+        return False, False
+    detected = bool(stats.chi2.sf(float(np.sum(chi2)), dof) < 1.0 - confidence)
+    return detected, detected and int(np.argmax(chi2)) == slip_index
+
+
+def _run_chunk(
+    grasps: np.ndarray, config: MonteCarloConfig, n: int, seed: np.random.SeedSequence
+) -> tuple[dict[str, np.ndarray], dict[str, dict[str, np.ndarray]]]:
+    """Simulate ``n`` trials and run every method on each (top level: picklable)."""
+    rng = np.random.default_rng(seed)
+    methods = config.methods or tuple(estimator.METHODS)
+    kin = KinematicConfig(
+        placement_sigma_position=config.placement_sigma_position,
+        placement_sigma_rotation=config.placement_sigma_rotation,
+        noise_translation=config.noise_translation,
+        noise_rotation=config.noise_rotation,
+        sigma_translation=_declared(config.noise_translation, _DEFAULT_SIGMA_T),
+        sigma_rotation=_declared(config.noise_rotation, _DEFAULT_SIGMA_R),
+    )
+    center = np.asarray(config.workspace_center, dtype=float)
+    crlb: list[tuple[float, float]] = []
+    raw: dict[str, dict[str, list]] = {
+        m: {"dp": [], "dr": [], "nees": [], "time": [], "det": [], "ident": [], "fail": []}
+        for m in methods
+    }
+    for _ in range(n):
+        R = Rotation.random(random_state=rng).as_matrix()
+        p = center + rng.uniform(-config.workspace_half_width, config.workspace_half_width, 3)
+        trial = simulate_grasps(grasps, rng, T_ref_object_placed=se3.make_pose(R, p), config=kin)
+        obs = list(trial.observations)
+        if config.slip_index is not None:
+            k = config.slip_index
+            slip = se3.exp([config.slip_rotation, 0, 0, 0, config.slip_translation, 0])
+            obs[k] = replace(obs[k], T_ref_grasp=obs[k].T_ref_grasp @ slip)
+        T_true = trial.T_ref_object_true
+        # The Fisher information at the truth, with the free (slide, spin) parts each grasp
+        # actually had: they move the linearisation point of the pinned residual.
+        crlb.append(_crlb_at_truth(T_true, trial.observations, config))
+        for m in methods:
+            out = raw[m]
+            t0 = time.perf_counter()
+            try:
+                est = estimator.METHODS[m](obs)
+            except (estimator.EstimatorError, np.linalg.LinAlgError) as exc:
+                # A crash of one method on one trial is a result to count, not a reason to
+                # lose the run; it is logged so that it gets fixed.
+                if not isinstance(exc, estimator.EstimatorError):
+                    _LOG.warning("method %r raised %s: %s", m, type(exc).__name__, exc)
+                out["fail"].append(1)
+                continue
+            out["time"].append(time.perf_counter() - t0)
+            out["dp"].append(est.position - T_true[:3, 3])
+            out["dr"].append(Rotation.from_matrix(T_true[:3, :3].T @ est.rotation).as_rotvec())
+            if est.covariance is not None:
+                xi = se3.log(se3.inverse(est.T_ref_object) @ T_true)
+                out["nees"].append(float(xi @ np.linalg.lstsq(est.covariance, xi, rcond=None)[0]))
+            if config.slip_index is not None:
+                det, ident = _detect(est, config.slip_index, config.confidence)
+                out["det"].append(det)
+                out["ident"].append(ident)
+    out = {
+        m: {k: np.array(v, dtype=float).reshape(len(v), 3 if k in ("dp", "dr") else 1)
+            for k, v in d.items()}
+        for m, d in raw.items()
+    }
+    return {"crlb": np.array(crlb).reshape(-1, 2)}, out
+
+
+def _crlb_at_truth(
+    T_true: np.ndarray, observations: Sequence[estimator.GraspObservation],
+    config: MonteCarloConfig,
+) -> tuple[float, float]:
+    """``trace`` of the translation and rotation blocks of the CRLB of one trial (m², rad²)."""
+    if config.noise_translation == 0 or config.noise_rotation == 0:
+        return 0.0, 0.0
+    cov = np.linalg.inv(information_matrix(T_true, observations))  # declared sigmas = noise
+    return float(np.trace(cov[3:, 3:])), float(np.trace(cov[:3, :3]))
+
+
+def _ratio(a: float, b: float) -> float:
+    return float(a / b) if b > 0 else math.nan
+
+
+def _mean(a: np.ndarray) -> float:
+    return float(np.mean(a)) if a.size else math.nan
+
+
+def run_monte_carlo(
+    obj: str | np.ndarray,
+    config: MonteCarloConfig | None = None,
+    *,
+    executor: concurrent.futures.Executor | None = None,
+    progress: Callable[[int], None] | None = None,
+) -> MonteCarloResult:
+    """Run every method on ``config.n_trials`` simulated regrasp sequences.
+
+    Args:
+        obj: A paper object name (``"l_bar"``, ``"diamond_l"``) or ``(N, 4, 4)`` planned grasps.
+        config: What to simulate; default :class:`MonteCarloConfig`.
+        executor: Runs the chunks (e.g. a ``ProcessPoolExecutor`` with the ``"spawn"`` context,
+            or a Dask client's executor); ``None`` runs them in this process.
+        progress: Called with the number of trials of each chunk as it finishes (for a
+            progress bar); chunks may finish out of order, results are collected in order.
+
+    Returns:
+        The :class:`MonteCarloResult`; identical numbers (run times aside) for any executor.
+    """
+    cfg = config or MonteCarloConfig()
+    grasps = resolve_grasps(obj)
+    sizes = [cfg.chunk_size] * (cfg.n_trials // cfg.chunk_size)
+    if cfg.n_trials % cfg.chunk_size:
+        sizes.append(cfg.n_trials % cfg.chunk_size)
+    seeds = np.random.SeedSequence(cfg.seed).spawn(len(sizes))
+    if executor is None:
+        chunks = []
+        for n, s in zip(sizes, seeds, strict=True):
+            chunks.append(_run_chunk(grasps, cfg, n, s))
+            if progress is not None:
+                progress(n)
+    else:
+        futures = [executor.submit(_run_chunk, grasps, cfg, n, s)
+                   for n, s in zip(sizes, seeds, strict=True)]
+        if progress is not None:
+            for n, f in zip(sizes, futures, strict=True):
+                f.add_done_callback(lambda _, n=n: progress(n))
+        chunks = [f.result() for f in futures]
+    crlb_p, crlb_r = np.sqrt(np.mean(np.concatenate([c[0]["crlb"] for c in chunks]), axis=0))
+    chunks = [c[1] for c in chunks]
+    out = []
+    for m in chunks[0]:
+        d = {k: np.concatenate([c[m][k] for c in chunks]) for k in chunks[0][m]}
+        n_ok = len(d["time"])
+        rmse_p = math.sqrt(np.sum(d["dp"] ** 2) / n_ok) if n_ok else math.nan
+        rmse_r = math.sqrt(np.sum(d["dr"] ** 2) / n_ok) if n_ok else math.nan
+        out.append(MethodStats(
+            method=m, n_ok=n_ok, n_failed=len(d["fail"]),
+            rmse_position=rmse_p, rmse_rotation=rmse_r,
+            crlb_position=float(crlb_p), crlb_rotation=float(crlb_r),
+            ratio_position=_ratio(rmse_p, crlb_p), ratio_rotation=_ratio(rmse_r, crlb_r),
+            nees_mean=_mean(d["nees"]),
+            runtime_median=float(np.median(d["time"])) if n_ok else math.nan,
+            detection_rate=_mean(d["det"]), identification_rate=_mean(d["ident"]),
+        ))
+    return MonteCarloResult(cfg, tuple(out))
