@@ -1,22 +1,13 @@
-"""Monte Carlo comparison of every estimator, and sweeps over noise, geometry and slips.
+"""The full estimator comparison: one Monte Carlo run, three sweeps, a table and figures.
 
-Each trial simulates a regrasp sequence with the kinematic model (random object pose in the
-workspace, random placement error, measurement noise), runs every method of
-:data:`estimator.METHODS` on it and records the error against the truth. Per method the result
-gives the RMSE of position (m) and rotation (rad), its ratio to the Cramér–Rao bound (CRLB: the
-inverse Fisher information at the truth, :func:`estimator.information.information_matrix` with
-the true noise), the mean NEES for methods that give a covariance (6 when consistent), the
-median run time, and for slip experiments the detection and identification rates.
+:func:`run_comparison` runs every method of :data:`estimator.METHODS` on kinematic-model trials
+(:mod:`sim.monte_carlo`: RMSE, RMSE / Cramér–Rao bound, NEES, run time), then the noise,
+non-orthogonality and slip sweeps (:mod:`sim.sweeps`), and writes the text tables
+(:mod:`sim.report`) and the figures (:mod:`sim.figures`). The names of those modules are
+re-exported here. Results do not depend on the executor (see :mod:`sim.monte_carlo`).
 
-Reproducibility: trials run in chunks of ``chunk_size``; chunk ``i`` draws from
-``np.random.SeedSequence(seed).spawn(n_chunks)[i]``, so the numbers (not the run times) are the
-same in-process and on any ``concurrent.futures.Executor``.
-
-Run ``python -m sim.experiments --out out/compare`` for the table and figures.
-
-This module holds the full comparison (:func:`run_comparison`) and its command line; the Monte
-Carlo harness is in :mod:`sim.monte_carlo`, the sweeps in :mod:`sim.sweeps` and the text tables
-in :mod:`sim.report`, all re-exported here.
+Run ``python -m sim.experiments --out out/compare`` (or ``regrasp sweep``) for the table and
+figures.
 """
 
 from __future__ import annotations
