@@ -54,6 +54,7 @@ from estimator import se3
 from estimator.closed_form import estimate_exact
 from estimator.errors import EstimatorError
 from estimator.geometry import check_observations
+from estimator.gtsam_backend import lm_params
 from estimator.measurement import PINNED
 from estimator.types import GraspObservation
 
@@ -370,11 +371,8 @@ def calibrate_arm_bias(
         for o in obs:
             graph.add(_factor(o, key, key_bias if o.arm == arm else None))
 
-    params = gtsam.LevenbergMarquardtParams()
-    params.setMaxIterations(max_iterations)
-    params.setRelativeErrorTol(1e-12)
-    params.setAbsoluteErrorTol(1e-14)
-    optimizer = gtsam.LevenbergMarquardtOptimizer(graph, values, params)
+    optimizer = gtsam.LevenbergMarquardtOptimizer(
+        graph, values, lm_params(max_iterations, absolute_tol=1e-14))
     solution = optimizer.optimize()
 
     B = solution.atPose3(key_bias).matrix()

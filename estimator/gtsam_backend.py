@@ -130,18 +130,28 @@ def _linearised(
     return linear
 
 
+def lm_params(
+    max_iterations: int, *, relative_tol: float = 1e-12, absolute_tol: float = 1e-20
+) -> gtsam.LevenbergMarquardtParams:
+    """Levenberg-Marquardt parameters for the estimator's graphs: tight stopping tolerances.
+
+    GTSAM's defaults (1e-5) stop micrometres short on noise-free data, where the cost at the
+    optimum is zero.
+    """
+    params = gtsam.LevenbergMarquardtParams()
+    params.setMaxIterations(max_iterations)
+    params.setRelativeErrorTol(relative_tol)
+    params.setAbsoluteErrorTol(absolute_tol)
+    params.setErrorTol(0.0)
+    return params
+
+
 def _optimise(
     graph: gtsam.NonlinearFactorGraph, T_start: np.ndarray, max_iterations: int
 ) -> tuple[np.ndarray, int, float]:
     values = gtsam.Values()
     values.insert(_KEY, gtsam.Pose3(T_start))
-    params = gtsam.LevenbergMarquardtParams()
-    params.setMaxIterations(max_iterations)
-    # Tight tolerances: LM's defaults (1e-5) stop micrometres short on noise-free data.
-    params.setRelativeErrorTol(1e-12)
-    params.setAbsoluteErrorTol(1e-20)
-    params.setErrorTol(0.0)
-    optimizer = gtsam.LevenbergMarquardtOptimizer(graph, values, params)
+    optimizer = gtsam.LevenbergMarquardtOptimizer(graph, values, lm_params(max_iterations))
     result = optimizer.optimize()
     iterations = int(optimizer.iterations())
     # The optimiser's error is graph.error(result), already evaluated: no Python factor calls.

@@ -75,6 +75,7 @@ from estimator.errors import (
     InvalidOptionError,
     UnobservableError,
 )
+from estimator.gtsam_backend import lm_params
 from estimator.measurement import PINNED
 from estimator.types import DEFAULT_SIGMA_ROTATION, DEFAULT_SIGMA_TRANSLATION, PoseEstimate
 
@@ -278,13 +279,8 @@ def _trial_graph(
 def _optimise(
     graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, max_iterations: int
 ) -> tuple[gtsam.Values, int]:
-    params = gtsam.LevenbergMarquardtParams()
-    params.setMaxIterations(max_iterations)
-    # LM's default tolerances (1e-5) stop micrometres short on noise-free data.
-    params.setRelativeErrorTol(1e-14)
-    params.setAbsoluteErrorTol(1e-20)
-    params.setErrorTol(0.0)
-    optimizer = gtsam.LevenbergMarquardtOptimizer(graph, values, params)
+    optimizer = gtsam.LevenbergMarquardtOptimizer(
+        graph, values, lm_params(max_iterations, relative_tol=1e-14))
     result = optimizer.optimize()
     iterations = int(optimizer.iterations())
     if iterations >= max_iterations:
