@@ -95,6 +95,13 @@ class MonteCarloConfig:
             raise SimConfigError(
                 f"noise must be >= 0, got {self.noise_translation!r}, {self.noise_rotation!r}"
             )
+        if (self.noise_translation == 0) != (self.noise_rotation == 0):
+            # The estimators need positive declared sigmas: with one noise at zero the declared
+            # value, the NEES and the bound of that component would mean nothing.
+            raise SimConfigError(
+                "noise_translation and noise_rotation must both be 0 (noise-free) or both "
+                f"positive, got {self.noise_translation!r} m and {self.noise_rotation!r} rad"
+            )
 
 
 @dataclass(frozen=True)

@@ -17,6 +17,7 @@ from planning.dual_arm import DualArmCell, yaw_pose
 from planning.paper_grasps import jaw_frame, paper_grasps
 from sim.errors import SimError
 from sim.kinematic import KinematicConfig, simulate_grasps
+from sim.monte_carlo import MonteCarloConfig
 
 TRIAL = simulate_grasps(paper_grasps("l_bar"), np.random.default_rng(0))
 OBS = list(TRIAL.observations)
@@ -201,6 +202,9 @@ CASES = [
      SimError, "noise_translation.*-0.001"),
     ("zero declared sigma", lambda: KinematicConfig(sigma_rotation=0.0), SimError,
      "sigma_rotation.*0.0"),
+    ("Monte Carlo with one noise at zero",
+     lambda: MonteCarloConfig(noise_translation=0.0, noise_rotation=1e-3), SimError,
+     "both be 0 .*or both positive"),
     ("unknown episode object", lambda: _episode("cube"), SimError, "cube"),
     ("unknown episode option", lambda: _episode("l_bar", grip=3.0), SimError, "grip"),
 ]
