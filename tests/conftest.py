@@ -14,6 +14,14 @@ from sim.closed_form_study import random_triplet  # noqa: F401  (re-exported for
 SHARED = Path(__file__).resolve().parents[2] / "shared"
 
 
+def reference_object(name: str) -> Path:
+    """Path of one of the authors' meshes in ../shared/reference-objects; skip if absent."""
+    path = SHARED / "reference-objects" / name
+    if not path.is_file():
+        pytest.skip(f"{path} is absent")
+    return path
+
+
 def random_pose(rng: np.random.Generator, *, position_scale: float = 0.5) -> np.ndarray:
     """A uniformly random rotation with a Gaussian position (metres)."""
     from scipy.spatial.transform import Rotation

@@ -1,9 +1,9 @@
 import itertools
-from pathlib import Path
 
 import numpy as np
 import pytest
 import trimesh
+from conftest import reference_object
 
 from planning import (
     ConfigError,
@@ -24,15 +24,11 @@ from planning import (
     triplet_score,
 )
 
-SHARED = Path(__file__).resolve().parents[2] / "shared" / "reference-objects"
 COS75 = np.cos(np.deg2rad(75.0))
 
 
 def reference(name: str) -> trimesh.Trimesh:
-    path = SHARED / name
-    if not path.is_file():
-        pytest.skip(f"{path} is absent")
-    return load_mesh(path)
+    return load_mesh(reference_object(name))
 
 
 def groups_of(mesh, seed=11, n=300):

@@ -1,8 +1,8 @@
-from pathlib import Path
 
 import numpy as np
 import pytest
 import trimesh
+from conftest import reference_object
 
 from planning import (
     MeshError,
@@ -16,15 +16,11 @@ from planning import (
     load_mesh,
 )
 
-SHARED = Path(__file__).resolve().parents[2] / "shared" / "reference-objects"
 SIN75 = np.sin(np.deg2rad(75.0))
 
 
 def reference(name: str) -> trimesh.Trimesh:
-    path = SHARED / name
-    if not path.is_file():
-        pytest.skip(f"{path} is absent")
-    return trimesh.load(path, force="mesh")
+    return trimesh.load(reference_object(name), force="mesh")
 
 
 def unique_normals(mesh: trimesh.Trimesh) -> np.ndarray:
