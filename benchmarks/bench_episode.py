@@ -14,8 +14,8 @@ import numpy as np
 
 from planning.dual_arm import DualArmCell
 from planning.parts import get_part, part_names
-from sim.episode import plan_episode, run_episode
-from sim.mujoco_scene import cell_xml, object_model
+from sim.mujoco.episode import plan_episode, run_episode
+from sim.mujoco.scene import cell_xml, object_model
 
 
 def bare_step_time(mesh, cell: DualArmCell, steps: int) -> float:

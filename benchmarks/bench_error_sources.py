@@ -21,8 +21,8 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import numpy as np
 
 from estimator import se3
-from sim.error_model import ErrorModel
-from sim.error_study import format_study, run_error_study, summarize
+from sim.mujoco.error_model import ErrorModel
+from sim.studies.error_study import format_study, run_error_study, summarize
 
 #: The contact sigmas the observations declare in these studies: the size of MuJoCo's own
 #: conformance error with exact sensors (zero-error episodes, docs/error_model.md).
@@ -62,7 +62,7 @@ def _errors_mm_deg(runs, method):
 
 def _bias_study(seeds, args) -> None:
     from planning.dual_arm import DualArmCell
-    from sim.calibration_loop import (
+    from sim.mujoco.calibration_loop import (
         calibrate_arm_base,
         calibration_episodes,
         candidate_plans,
@@ -144,7 +144,7 @@ def _table1_rows(em, cal, seeds) -> None:
     """One plan repeated with new placements (the paper's 'tasks'), before and after ``cal``."""
     from planning.dual_arm import DualArmCell
     from planning.objects import l_bar
-    from sim.episode_setup import plan_episode
+    from sim.mujoco.episode_setup import plan_episode
 
     plan = plan_episode(l_bar(), DualArmCell(), np.random.default_rng(seeds.start))
     out = {}
@@ -164,7 +164,7 @@ def _table1_rows(em, cal, seeds) -> None:
 
 def _figure() -> None:
     """docs/error_budget.png from the saved budget and bias studies (sources with successes)."""
-    from sim.error_study import plot_error_budget
+    from sim.studies.error_study import plot_error_budget
 
     here = os.path.join(os.path.dirname(__file__), "results")
     with open(os.path.join(here, "budget.json")) as f:

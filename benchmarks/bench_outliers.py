@@ -1,9 +1,9 @@
 """The outlier study of issue 11: correct / honest / confident-wrong rates with one bad grasp.
 
-For 4, 5 and 6 grasps (:func:`sim.outlier_study.grasp_set`) and one outlier per trial (an offset
-shift of 0.5-50 mm along the jaw axis, or a tilt of 0.5-10 deg of the jaw axis, on a random
+For 4, 5 and 6 grasps (:func:`sim.studies.outlier_study.grasp_set`) and one outlier per trial (an
+offset shift of 0.5-50 mm along the jaw axis, or a tilt of 0.5-10 deg of the jaw axis, on a random
 grasp), every configuration (least squares with data snooping; huber, cauchy, tukey, gnc) is
-classified as in :mod:`sim.outlier_study`. Printed per cell: the rates of correct, honest
+classified as in :mod:`sim.studies.outlier_study`. Printed per cell: the rates of correct, honest
 (untrusted state or named error) and confident-wrong answers, and (column ">cov") the rate of
 trusted answers whose error is beyond the plain 99.99 % covariance region, i.e. the effect of
 outliers below the minimal detectable bias that the estimate's ``bias_bound`` accounts for.
@@ -19,7 +19,7 @@ import math
 
 import numpy as np
 
-from sim.outlier_study import CONFIGURATIONS, outlier_trial
+from sim.studies.outlier_study import CONFIGURATIONS, outlier_trial
 
 TRANSLATIONS_MM = (0.0, 0.5, 1.0, 2.0, 5.0, 10.0, 20.0, 50.0)
 ROTATIONS_DEG = (0.5, 1.0, 2.0, 5.0, 10.0)

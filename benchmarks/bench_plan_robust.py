@@ -1,8 +1,8 @@
 """Planning time and failures of the uncertainty-aware handover planner, over many seeds.
 
 For each object and belief level, plans ``--seeds`` episodes exactly as
-:func:`sim.episode.run_episode` does (grasp sampling, triplet ranking, handover search with the
-belief of the level) and prints the failure counts by kind (search budget, no plan,
+:func:`sim.mujoco.episode.run_episode` does (grasp sampling, triplet ranking, handover search with
+the belief of the level) and prints the failure counts by kind (search budget, no plan,
 uncertified) and the time distribution (median, 95th percentile, max) of the handover search
 and of the whole planning. Baseline, in the same run: the same search without a belief and with
 the 6 mm approach opening per side of before issue 10 (the subtree budget and the motion-check
@@ -24,7 +24,7 @@ from planning.errors import PlanningError
 from planning.parts import resolve_part
 from planning.plan import UncertifiedPlanError
 from planning.uncertainty import PlacementBelief
-from sim.episode_setup import plan_episode
+from sim.mujoco.episode_setup import plan_episode
 
 
 def run(obj: str, seeds: range, belief: PlacementBelief | None, cell: DualArmCell) -> dict:

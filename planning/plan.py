@@ -3,7 +3,7 @@
 :func:`planning.handover.plan_handover` takes the fields of :class:`HandoverConfig`, returns a
 :class:`RegraspPlan` (three :class:`GraspStep` and the :class:`Motion` sequence between them) and
 raises :class:`NoHandoverPlanError` when no plan is feasible. These are plain value objects: the
-executors (``sim.episode``) and the visualisation (``planning.plan_visual``) depend on them
+executors (``sim.mujoco.episode``) and the visualisation (``planning.plan_visual``) depend on them
 without depending on the search.
 """
 

@@ -13,7 +13,7 @@ extruded along ``x`` (centred on ``x = 0``), so the ``x`` faces are the profile'
 - :func:`stepped_block`: a block with a step: one reflex edge, grasps up to 45 mm wide (near the
   Hand-E's 50 mm stroke).
 - :func:`rounded_bracket`: the paper's square L bar with a concave fillet in its inner corner: a
-  curved (tessellated) surface with many reflex edges, the CoACD case of :mod:`sim.convex`.
+  curved (tessellated) surface with many reflex edges, the CoACD case of :mod:`sim.mujoco.convex`.
 """
 
 from __future__ import annotations

@@ -7,8 +7,16 @@ estimator's tests and sweeps. The MuJoCo names are imported on first use, so tha
 does not load MuJoCo (whose GL back end is chosen at import through ``MUJOCO_GL``).
 """
 
-from sim.error_model import ErrorModel
-from sim.experiments import (
+from sim.kinematic import (
+    HandoverReadings,
+    KinematicConfig,
+    KinematicTrial,
+    free_part,
+    simulate_grasps,
+    simulate_handover_readings,
+)
+from sim.mujoco.error_model import ErrorModel
+from sim.studies.experiments import (
     MethodStats,
     MonteCarloConfig,
     MonteCarloResult,
@@ -21,21 +29,13 @@ from sim.experiments import (
     sweep_slip,
     synthetic_grasps,
 )
-from sim.kinematic import (
-    HandoverReadings,
-    KinematicConfig,
-    KinematicTrial,
-    free_part,
-    simulate_grasps,
-    simulate_handover_readings,
-)
 
 #: Names that import MuJoCo, by the module that holds them: loaded on first use.
 _LAZY = {
-    "EpisodeConfig": "episode", "EpisodeResult": "episode", "GraspRecord": "episode",
-    "Outcome": "episode", "run_episode": "episode",
-    "calibrate_arm_base": "calibration_loop", "calibration_episodes": "calibration_loop",
-    "Table1": "table1", "format_table1": "table1", "run_table1": "table1",
+    **dict.fromkeys(("EpisodeConfig", "EpisodeResult", "GraspRecord", "Outcome", "run_episode"),
+                    "mujoco.episode"),
+    **dict.fromkeys(("calibrate_arm_base", "calibration_episodes"), "mujoco.calibration_loop"),
+    **dict.fromkeys(("Table1", "format_table1", "run_table1"), "studies.table1"),
 }
 
 

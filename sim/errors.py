@@ -3,7 +3,7 @@
 Every exception is a :class:`SimError`; all of them are bad input or broken models, so they are
 also a :class:`ValueError`. A failed *episode* (the
 object dropped, a grasp never closed) is not an exception: it is the ``outcome`` of the
-:class:`sim.episode.EpisodeResult`. Exceptions are for bad input and broken models.
+:class:`sim.mujoco.episode.EpisodeResult`. Exceptions are for bad input and broken models.
 """
 
 from __future__ import annotations

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from estimator import se3
-from sim.closed_form_study import random_triplet  # noqa: F401  (re-exported for tests)
+from sim.studies.closed_form_study import random_triplet  # noqa: F401  (re-exported for tests)
 
 #: ../shared beside the repository root; tests that read it skip when it is absent.
 SHARED = Path(__file__).resolve().parents[2] / "shared"

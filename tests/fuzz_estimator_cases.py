@@ -19,7 +19,7 @@ from estimator import se3
 from estimator.symmetry import FLIP
 from planning.paper_grasps import paper_grasps
 from sim.kinematic import KinematicConfig, simulate_handover_readings
-from sim.outlier_study import grasp_set
+from sim.studies.outlier_study import grasp_set
 
 NOISE_FREE = KinematicConfig(noise_translation=0.0, noise_rotation=0.0)
 

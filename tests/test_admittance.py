@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from sim.admittance import AdmittanceLaw, AdmittanceParams, AdmittanceState
 from sim.errors import AdmittanceParameterError
+from sim.mujoco.admittance import AdmittanceLaw, AdmittanceParams, AdmittanceState
 
 
 def _run(law: AdmittanceLaw, wrench: np.ndarray, steps: int) -> np.ndarray:

@@ -18,7 +18,7 @@ from planning.paper_grasps import jaw_frame, paper_grasps
 from planning.ur_kinematics import UnreachablePoseError
 from sim.errors import SimError
 from sim.kinematic import KinematicConfig, simulate_grasps
-from sim.monte_carlo import MonteCarloConfig
+from sim.studies.monte_carlo import MonteCarloConfig
 
 TRIAL = simulate_grasps(paper_grasps("l_bar"), np.random.default_rng(0))
 OBS = list(TRIAL.observations)
@@ -223,7 +223,7 @@ def _unreachable_plan():
 
 
 def _episode(obj, **config):
-    from sim.episode import run_episode
+    from sim.mujoco.episode import run_episode
 
     return run_episode(obj, **config)
 

@@ -8,7 +8,6 @@ from scipy.spatial.transform import Rotation
 import estimator
 from estimator import se3
 from planning.paper_grasps import jaw_frame, paper_grasps
-from sim.arm_base_log import dump_arm_base_log, dumps_arm_base_log
 from sim.calibration_file import (
     CalibrationFileError,
     calibrate_log,
@@ -18,6 +17,7 @@ from sim.calibration_file import (
 )
 from sim.cli import main
 from sim.kinematic import KinematicConfig, simulate_handover_readings
+from sim.mujoco.arm_base_log import dump_arm_base_log, dumps_arm_base_log
 
 TRIPLET = paper_grasps("l_bar")
 #: Arms a, b, a, b. Three grasps never pin a base *translation* (their three offsets have no

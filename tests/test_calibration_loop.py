@@ -7,11 +7,11 @@ from scipy.spatial.transform import Rotation
 from estimator import se3
 from planning.dual_arm import DualArmCell
 from planning.paper_grasps import jaw_frame, paper_grasps
-from sim.calibration_loop import bias_information, calibrate_arm_base, true_bias
-from sim.episode_types import EpisodeResult, Outcome
-from sim.error_model import ErrorModel
 from sim.errors import SimConfigError
 from sim.kinematic import KinematicConfig, simulate_handover_readings
+from sim.mujoco.calibration_loop import bias_information, calibrate_arm_base, true_bias
+from sim.mujoco.episode_types import EpisodeResult, Outcome
+from sim.mujoco.error_model import ErrorModel
 
 TRIPLET = paper_grasps("l_bar")
 QUAD = np.concatenate([TRIPLET, [jaw_frame([0.0, -0.03, 0.0125], [1, 0, 0], [0, 0, -1])]])
@@ -75,7 +75,7 @@ def test_base_bias_of_the_issue_is_two_mm_and_half_a_degree():
 
 def test_unpinned_directions_of_a_flagged_calibration_are_left_at_zero():
     import estimator
-    from sim.calibration_loop import _pinned_part
+    from sim.mujoco.calibration_loop import _pinned_part
 
     cell = DualArmCell()
     M = cell.T_world_base["b"]

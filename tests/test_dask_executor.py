@@ -5,7 +5,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from sim.experiments import MonteCarloConfig, run_monte_carlo, sweep_noise
+from sim.studies.experiments import MonteCarloConfig, run_monte_carlo, sweep_noise
 
 distributed = pytest.importorskip("distributed")
 

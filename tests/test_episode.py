@@ -11,7 +11,7 @@ from scipy.spatial.transform import Rotation
 import estimator
 from planning.dual_arm import DualArmCell
 from planning.objects import l_bar
-from sim.episode import Outcome, plan_episode, run_episode
+from sim.mujoco.episode import Outcome, plan_episode, run_episode
 
 SEED = 1
 # A shorter episode than the default: faster joints, shorter settling.
@@ -88,7 +88,7 @@ def test_admittance_disturbs_the_held_object_less_than_position_control(plan, ad
 
 
 def test_too_low_friction_is_reported_as_a_failure(plan):
-    from sim.mujoco_scene import ContactSettings
+    from sim.mujoco.scene import ContactSettings
 
     slippery = ContactSettings(friction=(0.02, 1e-4, 1e-6), object_friction=(0.02, 1e-4, 1e-6))
     r = run_episode("l_bar", seed=SEED, plan=plan, contact=slippery, **FAST)
@@ -105,7 +105,7 @@ def test_bad_object_is_rejected():
 
 
 def test_render_video_and_wrench_plot(plan, admittance_run, tmp_path):
-    from sim.render import FrameRecorder, gl_available, plot_wrenches, save_video
+    from sim.mujoco.render import FrameRecorder, gl_available, plot_wrenches, save_video
 
     png = plot_wrenches(admittance_run, tmp_path / "wrench.png")
     assert png.stat().st_size > 1000
@@ -140,8 +140,8 @@ def test_a_plan_for_another_cell_ends_in_ik_failed(plan):
 
 def test_joint_solver_reports_a_target_it_cannot_reach():
     from planning.ur_kinematics import URKinematics
-    from sim.admittance import AdmittanceLaw, AdmittanceParams
-    from sim.controller import CartesianAdmittance
+    from sim.mujoco.admittance import AdmittanceLaw, AdmittanceParams
+    from sim.mujoco.controller import CartesianAdmittance
 
     cell = DualArmCell()
     kin = URKinematics(gripper=cell.gripper, params=cell.params)

@@ -9,15 +9,15 @@ import pytest
 from estimator import se3
 from planning.dual_arm import DualArmCell
 from planning.objects import l_bar
-from sim.episode import Outcome, plan_episode, run_episode
-from sim.error_model import (
+from sim.errors import SimConfigError
+from sim.mujoco.episode import Outcome, plan_episode, run_episode
+from sim.mujoco.error_model import (
     _RP_OVER_SIGMA,
     ErrorModel,
     encoder_sigma_from_repeatability,
     reading_covariance,
     tcp_jacobian,
 )
-from sim.errors import SimConfigError
 
 SEED = 1
 FAST = {"joint_speed": 2.5, "settle_time": 0.1, "min_motion_time": 0.2}

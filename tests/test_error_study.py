@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from sim.error_study import StudyRun, format_study, summarize
+from sim.studies.error_study import StudyRun, format_study, summarize
 
 
 def test_summary_of_honest_gaussian_errors_has_nees_six_and_rmse_at_the_covariance():

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from estimator.geometry import axis_angle_deg
-from sim.experiments import (
+from sim.studies.experiments import (
     MonteCarloConfig,
     format_sweep,
     format_table,

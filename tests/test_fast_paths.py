@@ -31,9 +31,9 @@ from estimator.measurement import grasp_residual
 from estimator.problem import prepare
 from estimator.robust import DEFAULT_THRESHOLD
 from planning.paper_grasps import jaw_frame, paper_grasps
-from sim.closed_form_study import random_triplet
 from sim.kinematic import simulate_grasps
-from sim.monte_carlo import MonteCarloConfig, run_monte_carlo
+from sim.studies.closed_form_study import random_triplet
+from sim.studies.monte_carlo import MonteCarloConfig, run_monte_carlo
 
 
 def _extra_grasps(rng, n):

@@ -10,10 +10,10 @@ from planning.dual_arm import DualArmCell
 from planning.objects import diamond_l, l_bar
 from planning.paper_grasps import paper_grasps
 from planning.ur_kinematics import URKinematics
-from sim.controller import JointServo, external_wrench
-from sim.convex import convex_parts
 from sim.errors import SceneError
-from sim.mujoco_scene import (
+from sim.mujoco.controller import JointServo, external_wrench
+from sim.mujoco.convex import convex_parts
+from sim.mujoco.scene import (
     ContactSettings,
     SceneIndex,
     body_pose,

@@ -17,9 +17,9 @@ from planning.parts import (
     resolve_part,
 )
 from planning.shapes import extrude_profile, hex_prism, stepped_block, t_bar, z_bracket
-from sim.convex import convex_parts
 from sim.errors import SimConfigError
-from sim.table1 import run_table1
+from sim.mujoco.convex import convex_parts
+from sim.studies.table1 import run_table1
 
 NEW = ("t_bar", "hex_prism", "z_bracket", "stepped_block", "rounded_bracket")
 

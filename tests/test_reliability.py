@@ -8,7 +8,7 @@ import pytest
 import estimator
 from estimator import se3
 from estimator.reliability import LAMBDA0, UnattributableOutlierError, geometry_reliability
-from sim.outlier_study import grasp_set, outlier_trial
+from sim.studies.outlier_study import grasp_set, outlier_trial
 
 RNG_SEED = 20261215
 

@@ -4,8 +4,8 @@ from dataclasses import replace
 
 import numpy as np
 
-from sim.experiments import MonteCarloConfig, format_table, run_monte_carlo
-from sim.report import sampling_ranges
+from sim.studies.experiments import MonteCarloConfig, format_table, run_monte_carlo
+from sim.studies.report import sampling_ranges
 
 
 def test_sampling_ranges_cover_95_percent_of_efficient_runs():

@@ -10,7 +10,7 @@ from estimator import se3
 from estimator.symmetry import FLIP, resolve_symmetry
 from planning.paper_grasps import paper_grasps
 from sim.kinematic import KinematicConfig, simulate_grasps
-from sim.outlier_study import grasp_set
+from sim.studies.outlier_study import grasp_set
 
 
 def _turned(observations, flips):

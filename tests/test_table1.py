@@ -9,9 +9,9 @@ from scipy.spatial.transform import Rotation
 
 from planning.dual_arm import DualArmCell
 from sim.cli import main
-from sim.episode import Outcome, run_episode
 from sim.errors import SimConfigError
-from sim.table1 import Table1, format_table1, run_table1, table1_row
+from sim.mujoco.episode import Outcome, run_episode
+from sim.studies.table1 import Table1, format_table1, run_table1, table1_row
 
 SEED = 1
 # The short episode of tests/test_episode.py.

@@ -22,7 +22,7 @@ from sim.cli.common import (
 )
 from sim.cli.serialize import to_jsonable
 from sim.errors import SimConfigError
-from sim.experiments import MonteCarloConfig, format_table, run_monte_carlo
+from sim.studies.experiments import MonteCarloConfig, format_table, run_monte_carlo
 
 __all__ = ["add_parser", "run"]
 

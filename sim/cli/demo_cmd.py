@@ -50,7 +50,7 @@ def _write_estimates(out: IO[str], T_true: np.ndarray,
 
 
 def _mujoco(obj: str, seed: int, out: IO[str]) -> int:
-    from sim.episode import Outcome, run_episode
+    from sim.mujoco.episode import Outcome, run_episode
 
     out.write(f"MuJoCo episode: object {obj}, seed {seed} (two UR3e arms, Hand-E grippers)\n")
     result = run_episode(obj, seed=seed)

@@ -8,7 +8,7 @@ from typing import IO
 from planning.parts import part_names
 from sim.cli.common import add_executor_arguments, make_executor, out_dir, progress_bar
 from sim.errors import SimConfigError
-from sim.robustness import (
+from sim.studies.robustness import (
     DEFAULT_LEVELS,
     Level,
     load_rows,

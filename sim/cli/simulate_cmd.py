@@ -58,15 +58,15 @@ def run(args: argparse.Namespace, out: IO[str]) -> int:
     if args.video:
         # Read by mujoco at import: EGL renders headless.
         os.environ.setdefault("MUJOCO_GL", "egl")
-    from sim.episode import Outcome, plan_episode, run_episode
-    from sim.mujoco_scene import ContactSettings
-    from sim.render import (
+    from sim.mujoco.episode import Outcome, plan_episode, run_episode
+    from sim.mujoco.render import (
         FrameRecorder,
         check_video_path,
         gl_available,
         plot_wrenches,
         save_video,
     )
+    from sim.mujoco.scene import ContactSettings
 
     part = part_from_args(args)
     if not args.clearance_mm >= 0:

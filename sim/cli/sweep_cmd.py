@@ -7,7 +7,7 @@ from typing import IO
 
 from planning.paper_grasps import PAPER_OBJECTS
 from sim.cli.common import add_executor_arguments, make_executor, out_dir, progress_bar
-from sim.experiments import comparison_trial_count, run_comparison
+from sim.studies.experiments import comparison_trial_count, run_comparison
 
 __all__ = ["add_parser", "run"]
 

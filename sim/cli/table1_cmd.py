@@ -37,7 +37,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace, out: IO[str]) -> int:
     """Run the subcommand; returns 0, or 3 if an episode ended in a named failure."""
-    from sim.table1 import format_table1, run_table1
+    from sim.studies.table1 import format_table1, run_table1
 
     table = run_table1(seeds=args.seeds, objects=args.objects)
     text = format_table1(table, method=args.method)

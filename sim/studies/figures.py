@@ -10,7 +10,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
-from sim.sweeps import Sweep
+from sim.studies.sweeps import Sweep
 
 __all__ = ["write_figures"]
 

@@ -3,8 +3,8 @@
 :func:`plan_episode` plans grasps, triplets and the handover (``planning``) for an object resting
 on the table of a :class:`planning.dual_arm.DualArmCell`; the private helpers resolve the object
 name to a mesh, draw the seeded placement error the planner does not know, and check that a
-plan's configurations are executable in the cell. :func:`sim.episode.run_episode` calls them in
-that order; ``sim.episode`` re-exports :func:`plan_episode`.
+plan's configurations are executable in the cell. :func:`sim.mujoco.episode.run_episode` calls them
+in that order; ``sim.mujoco.episode`` re-exports :func:`plan_episode`.
 """
 
 from __future__ import annotations

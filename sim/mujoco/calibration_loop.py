@@ -13,7 +13,7 @@ observable. This module closes the loop in MuJoCo:
   them;
 * :func:`calibrate_arm_base` calibrates from the results' raw readings;
 * ``sim.run_episode(..., calibration=result)`` then corrects that arm's readings before
-  estimating (:func:`sim.handover_estimates.apply_calibration`).
+  estimating (:func:`sim.mujoco.handover_estimates.apply_calibration`).
 
 Why the choice matters: within one handover the bias is seen through the receiving grasp's
 pinned components (3 of 6) and through the conjugation of the carried motion by the bias, which
@@ -37,12 +37,12 @@ from planning.dual_arm import DualArmCell
 from planning.errors import PlanningError
 from planning.parts import resolve_part
 from planning.plan import RegraspPlan
-from sim.episode import run_episode
-from sim.episode_setup import plan_episode
-from sim.episode_types import EpisodeConfig, EpisodeResult, Outcome
-from sim.error_model import ErrorModel
 from sim.errors import SimConfigError
-from sim.handover_estimates import measured_grasps, reading_covariances, scalar_sigmas
+from sim.mujoco.episode import run_episode
+from sim.mujoco.episode_setup import plan_episode
+from sim.mujoco.episode_types import EpisodeConfig, EpisodeResult, Outcome
+from sim.mujoco.error_model import ErrorModel
+from sim.mujoco.handover_estimates import measured_grasps, reading_covariances, scalar_sigmas
 
 __all__ = [
     "CalibrationPlan",
@@ -182,7 +182,7 @@ def calibration_episodes(obj: str | trimesh.Trimesh, n: int, *, errors: ErrorMod
         arm: The arm whose base will be calibrated.
         cell: The modelled cell.
         candidates: Candidate plans; default :func:`candidate_plans` of ``obj``.
-        **config: Fields of :class:`sim.episode_types.EpisodeConfig`.
+        **config: Fields of :class:`sim.mujoco.episode_types.EpisodeConfig`.
 
     Returns:
         The episodes' results in the chosen order (failed ones included, with their outcome).

@@ -15,8 +15,8 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from sim.episode import EpisodeResult
 from sim.errors import VideoError
+from sim.mujoco.episode import EpisodeResult
 
 __all__ = ["VIDEO_SUFFIXES", "FrameRecorder", "check_video_path", "gl_available",
            "plot_wrenches", "save_video"]
@@ -36,7 +36,7 @@ def gl_available(width: int = 64, height: int = 48) -> bool:
 
 
 class FrameRecorder:
-    """An ``on_step`` hook for :func:`sim.episode.run_episode` that renders every k-th step.
+    """An ``on_step`` hook for :func:`sim.mujoco.episode.run_episode` that renders every k-th step.
 
     Args:
         fps: Frames per simulated second.

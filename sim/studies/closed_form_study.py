@@ -1,9 +1,9 @@
 """How far the closed forms are from the truth: the table in docs/closed_forms.md.
 
-``python -m sim.closed_form_study [--trials 300] [--seed 0]`` prints a Markdown table of median
-and maximum position / rotation errors of ``paper`` (eq. 17 printed and corrected) and ``exact``
-on the square L, the diamond L and random non-parallel triplets, noise-free (the bias of each
-method alone) and with 0.2 mm / 0.1 deg measurement noise.
+``python -m sim.studies.closed_form_study [--trials 300] [--seed 0]`` prints a Markdown table of
+median and maximum position / rotation errors of ``paper`` (eq. 17 printed and corrected) and
+``exact`` on the square L, the diamond L and random non-parallel triplets, noise-free (the bias of
+each method alone) and with 0.2 mm / 0.1 deg measurement noise.
 """
 
 from __future__ import annotations
@@ -115,7 +115,8 @@ def format_table(rows: Sequence[StudyRow]) -> str:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Print the study's table (Markdown) to standard output."""
-    parser = argparse.ArgumentParser(prog="python -m sim.closed_form_study", description=__doc__)
+    parser = argparse.ArgumentParser(prog="python -m sim.studies.closed_form_study",
+                                     description=__doc__)
     parser.add_argument("--trials", type=int, default=300)
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)

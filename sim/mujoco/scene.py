@@ -2,7 +2,7 @@
 
 The robot comes from :mod:`planning.robot_description` (the same XML pinocchio loads), placed
 as in :class:`planning.dual_arm.DualArmCell`; the object is a free body made of the convex
-parts of :func:`sim.convex.convex_parts`, with the mass properties of the *whole* mesh (the
+parts of :func:`sim.mujoco.convex.convex_parts`, with the mass properties of the *whole* mesh (the
 parts may overlap, so their own inertias would not add up).
 
 Collision filtering (``contype``/``conaffinity``): the object collides with the pads, the hand
@@ -34,8 +34,8 @@ from estimator import se3
 from planning.dual_arm import DualArmCell
 from planning.gripper import HandE
 from planning.robot_description import FINGER_JOINTS, arm_body, arm_sensors, joint_names
-from sim.convex import ConvexDecomposition, convex_parts
 from sim.errors import SceneError
+from sim.mujoco.convex import ConvexDecomposition, convex_parts
 
 __all__ = [
     "ContactSettings",
@@ -75,7 +75,7 @@ class ContactSettings:
         object_density: Object density, kg/m³ (aluminium 2700): the object's mass, centre of
             mass and inertia are those of the whole mesh at this density.
         object_decomposition: Convex decomposition of the object's collision geometry
-            (:func:`sim.convex.convex_parts`): ``"auto"``, ``"exact"`` or ``"coacd"``.
+            (:func:`sim.mujoco.convex.convex_parts`): ``"auto"``, ``"exact"`` or ``"coacd"``.
     """
 
     timestep: float = 1e-3
@@ -136,7 +136,7 @@ def object_model(mesh: trimesh.Trimesh, *, density: float = 2700.0,
 
     Mass, centre of mass and inertia are integrated over the mesh itself (trimesh), not over
     the convex parts, which may overlap (CoACD) or, summed, count shared volume twice.
-    ``decomposition`` is the method of :func:`sim.convex.convex_parts`.
+    ``decomposition`` is the method of :func:`sim.mujoco.convex.convex_parts`.
     """
     if not (np.isfinite(density) and density > 0):
         raise SceneError(f"density {density!r} kg/m^3 must be positive")
@@ -246,7 +246,7 @@ def cell_xml(
 
     Each arm ``<arm>`` (``cell.arms``) gets the prefix ``"<arm>_"``, torque motors on its six
     joints and force motors on its two fingers (named ``<prefix><joint>_motor``; the
-    controllers of :mod:`sim.controller` compute the torques), and the wrist sensors
+    controllers of :mod:`sim.mujoco.controller` compute the torques), and the wrist sensors
     ``<prefix>ft_force``/``<prefix>ft_torque`` at the site ``<prefix>ft`` (flange, between the
     arm and the hand), and a joint equality that gears its two fingers together.
 

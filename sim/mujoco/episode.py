@@ -20,8 +20,8 @@ has conformed, ``ref = J1(t2)``. The object is fixed in it while ``a`` holds. Gr
 ``b`` between ``t2`` and ``t3``, which the episode checks (outcome ``SLIPPED`` otherwise).
 
 This module holds the simulation loop and the control sequence; the configuration and result
-types are defined in :mod:`sim.episode_types` and the planning and placement before the run in
-:mod:`sim.episode_setup`, both re-exported here.
+types are defined in :mod:`sim.mujoco.episode_types` and the planning and placement before the run
+in :mod:`sim.mujoco.episode_setup`, both re-exported here.
 """
 
 from __future__ import annotations
@@ -42,26 +42,26 @@ from planning.errors import PlanningError
 from planning.parts import Part
 from planning.plan import RegraspPlan, UncertifiedPlanError
 from planning.ur_kinematics import URKinematics
-from sim.admittance import AdmittanceLaw, AdmittanceParams
-from sim.controller import CartesianAdmittance, Gripper, JointServo, external_wrench
-from sim.episode_setup import (
+from sim.errors import SimConfigError
+from sim.mujoco.admittance import AdmittanceLaw, AdmittanceParams
+from sim.mujoco.controller import CartesianAdmittance, Gripper, JointServo, external_wrench
+from sim.mujoco.episode_setup import (
     motion_of,
     part_of,
     placement_error,
     plan_episode,
     unreachable_steps,
 )
-from sim.episode_types import EpisodeConfig, EpisodeResult, GraspRecord, Outcome
-from sim.error_model import ErrorModel, Sensors
-from sim.errors import SimConfigError
-from sim.handover_estimates import (
+from sim.mujoco.episode_types import EpisodeConfig, EpisodeResult, GraspRecord, Outcome
+from sim.mujoco.error_model import ErrorModel, Sensors
+from sim.mujoco.handover_estimates import (
     apply_calibration,
     declare_observation_sigmas,
     handover_estimate,
     measured_grasps,
     reading_covariances,
 )
-from sim.mujoco_scene import SceneIndex, body_pose, cell_xml, object_model, site_pose
+from sim.mujoco.scene import SceneIndex, body_pose, cell_xml, object_model, site_pose
 
 __all__ = ["EpisodeConfig", "EpisodeResult", "GraspRecord", "Outcome", "plan_episode",
            "run_episode"]
@@ -277,19 +277,19 @@ def run_episode(
         seed: Seeds the planner and the placement error: same seed, same result.
         cell: The two-arm cell; default :class:`planning.dual_arm.DualArmCell`.
         plan: A ``(plan, T_world_object_assumed)`` from
-            :func:`~sim.episode_setup.plan_episode` to reuse (the placement error is still
+            :func:`~sim.mujoco.episode_setup.plan_episode` to reuse (the placement error is still
             drawn from ``seed``).
         on_step: Called with ``(model, data)`` after every physics step (rendering, logging).
-        errors: The cell's error sources (:class:`sim.error_model.ErrorModel`); default none,
+        errors: The cell's error sources (:class:`sim.mujoco.error_model.ErrorModel`); default none,
             the perfect simulation. Its noise is drawn from a generator seeded by ``seed``
             apart from the placement's, so the placement does not depend on it.
         calibration: A :class:`estimator.CalibrationResult` (e.g. from
-            :func:`sim.calibration_loop.calibrate_arm_base`) applied to its arm's readings
+            :func:`sim.mujoco.calibration_loop.calibrate_arm_base`) applied to its arm's readings
             before estimating; ``result.grasps`` keep the raw readings.
-        **config: Fields of :class:`~sim.episode_types.EpisodeConfig`.
+        **config: Fields of :class:`~sim.mujoco.episode_types.EpisodeConfig`.
 
     Returns:
-        The :class:`~sim.episode_types.EpisodeResult`; failures are in its ``outcome``, never
+        The :class:`~sim.mujoco.episode_types.EpisodeResult`; failures are in its ``outcome``, never
         raised.
 
     Raises:

@@ -1,10 +1,11 @@
 """The full estimator comparison: one Monte Carlo run, three sweeps, a table and figures.
 
 :func:`run_comparison` runs every method of :data:`estimator.METHODS` on kinematic-model trials
-(:mod:`sim.monte_carlo`: RMSE, RMSE / Cramér–Rao bound, NEES, run time), then the noise,
-non-orthogonality and slip sweeps (:mod:`sim.sweeps`), and writes the text tables
-(:mod:`sim.report`) and the figures (:mod:`sim.figures`). The names of those modules are
-re-exported here. Results do not depend on the executor (see :mod:`sim.monte_carlo`).
+(:mod:`sim.studies.monte_carlo`: RMSE, RMSE / Cramér–Rao bound, NEES, run time), then the noise,
+non-orthogonality and slip sweeps (:mod:`sim.studies.sweeps`), and writes the text tables
+(:mod:`sim.studies.report`) and the figures (:mod:`sim.studies.figures`). The names of those
+modules are re-exported here. Results do not depend on the executor (see
+:mod:`sim.studies.monte_carlo`).
 
 ``regrasp sweep --out out/sweep`` runs it from the command line.
 """
@@ -18,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sim.monte_carlo import (
+from sim.studies.monte_carlo import (
     MethodStats,
     MonteCarloConfig,
     MonteCarloResult,
@@ -26,8 +27,8 @@ from sim.monte_carlo import (
     run_monte_carlo,
     synthetic_grasps,
 )
-from sim.report import format_sweep, format_table
-from sim.sweeps import (
+from sim.studies.report import format_sweep, format_table
+from sim.studies.sweeps import (
     AXIS_ANGLES,
     NOISE_SCALES,
     SLIP_SIZES,
@@ -100,8 +101,9 @@ def run_comparison(
         n_trials: Trials of the comparison run.
         sweep_trials: Trials per sweep point.
         seed: Root seed.
-        executor: See :func:`~sim.monte_carlo.run_monte_carlo`.
-        progress: See :func:`~sim.monte_carlo.run_monte_carlo`; called for every chunk of every run.
+        executor: See :func:`~sim.studies.monte_carlo.run_monte_carlo`.
+        progress: See :func:`~sim.studies.monte_carlo.run_monte_carlo`; called for every chunk
+            of every run.
 
     Returns:
         The :class:`ComparisonReport`.
@@ -121,7 +123,7 @@ def run_comparison(
     ])
     files: list[Path] = []
     if out_dir is not None:
-        from sim.figures import write_figures
+        from sim.studies.figures import write_figures
 
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)

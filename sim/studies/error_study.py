@@ -1,7 +1,7 @@
 """Statistics of MuJoCo episodes under an error model: estimate error against declared covariance.
 
-:func:`run_error_study` runs :func:`sim.episode.run_episode` on many seeds with one
-:class:`sim.error_model.ErrorModel` and collects, per estimation method, the error of the
+:func:`run_error_study` runs :func:`sim.mujoco.episode.run_episode` on many seeds with one
+:class:`sim.mujoco.error_model.ErrorModel` and collects, per estimation method, the error of the
 estimate against MuJoCo's truth (body ``[omega, v]`` of ``inv(T_true) @ T_est``) and the
 covariance the method declared; :func:`summarize` turns them into NEES, RMSE and predicted RMSE
 (``sqrt(mean trace)`` of the declared covariance); :func:`format_study` prints the table.
@@ -19,7 +19,7 @@ from multiprocessing import get_context
 import numpy as np
 
 from estimator import CalibrationResult, se3
-from sim.error_model import ErrorModel
+from sim.mujoco.error_model import ErrorModel
 
 __all__ = ["MethodSummary", "StudyRun", "format_study", "run_error_study", "summarize"]
 
@@ -50,7 +50,7 @@ class StudyRun:
 
 def _one(args: tuple) -> StudyRun:
     obj, seed, errors, calibration, config = args
-    from sim.episode import run_episode
+    from sim.mujoco.episode import run_episode
 
     r = run_episode(obj, seed, errors=errors, calibration=calibration, **config)
     run = StudyRun(seed, r.outcome.value)

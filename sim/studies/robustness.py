@@ -1,13 +1,13 @@
 """The headline study: MuJoCo success rate and estimate error versus placement uncertainty.
 
 For each object and each placement level (Gaussian x/y and yaw sigmas), :func:`run_study` runs
-``episodes`` MuJoCo episodes (:func:`sim.episode.run_episode`, seeds ``seed .. seed+episodes-1``,
-the same seeds at every level) with the planner's belief equal to the level, and records per
-episode the outcome, the drawn placement error, the gtsam estimate error against MuJoCo's truth,
-the plan's success probability and certificate and the planning time.
+``episodes`` MuJoCo episodes (:func:`sim.mujoco.episode.run_episode`, seeds ``seed ..
+seed+episodes-1``, the same seeds at every level) with the planner's belief equal to the level, and
+records per episode the outcome, the drawn placement error, the gtsam estimate error against
+MuJoCo's truth, the plan's success probability and certificate and the planning time.
 :func:`physical_limit` computes, for the same placement model, the probability that *any* first
-grasp of the object keeps it inside the opening range with both pads on their faces (an upper
-bound on success). :func:`write_report` writes the table and the figures.
+grasp of the object keeps it inside the opening range with both pads on their faces (an upper bound
+on success). :func:`write_report` writes the table and the figures.
 
 ``regrasp robustness`` runs it from the command line (``docs/robustness.md``).
 """
@@ -29,8 +29,8 @@ from planning.antipodal import plan_grasps
 from planning.dual_arm import DualArmCell
 from planning.parts import resolve_part
 from planning.uncertainty import PlacementBelief, RobustChecker, first_step
-from sim.episode import Outcome, run_episode
 from sim.errors import SimConfigError
+from sim.mujoco.episode import Outcome, run_episode
 
 __all__ = ["DEFAULT_LEVELS", "EpisodeRow", "Level", "load_rows", "merge_rows", "physical_limit",
            "run_study", "write_report"]
@@ -76,7 +76,7 @@ class EpisodeRow:
         sigma_position: Level's slide std, m.
         sigma_yaw: Level's yaw std, rad.
         seed: Episode seed.
-        outcome: :class:`sim.episode.Outcome` value.
+        outcome: :class:`sim.mujoco.episode.Outcome` value.
         message: Why it failed (empty on success).
         placement_position: Norm of the drawn x/y placement error, m.
         placement_yaw: Absolute drawn yaw error, rad.
@@ -141,7 +141,7 @@ def run_study(objects: Sequence[str], levels: Sequence[Level], *, episodes: int,
         seed: First seed; episode ``i`` of every level uses ``seed + i``.
         executor: Runs the episodes (a process pool or a Dask executor); ``None``: here.
         progress: Called with 1 after each episode.
-        **config: Further :class:`sim.episode.EpisodeConfig` fields for every episode.
+        **config: Further :class:`sim.mujoco.episode.EpisodeConfig` fields for every episode.
 
     Raises:
         SimConfigError: On ``episodes < 1``.

@@ -1,10 +1,10 @@
 """The value objects of a MuJoCo regrasp episode: its configuration, outcome and records.
 
-:func:`sim.episode.run_episode` takes the fields of :class:`EpisodeConfig` and returns an
+:func:`sim.mujoco.episode.run_episode` takes the fields of :class:`EpisodeConfig` and returns an
 :class:`EpisodeResult`: the :class:`Outcome`, one :class:`GraspRecord` per completed grasp
 (measured and true poses, wrenches), the observations and the estimates. They are defined here,
-apart from the simulation loop, so that reports (``sim.table1``, ``sim.render``) can read results
-without the control code; ``sim.episode`` re-exports them.
+apart from the simulation loop, so that reports (``sim.studies.table1``, ``sim.mujoco.render``)
+can read results without the control code; ``sim.mujoco.episode`` re-exports them.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from estimator import GraspObservation, PoseEstimate
 from planning.plan import RegraspPlan
 from planning.uncertainty import PlacementBelief
 from sim.errors import SimConfigError
-from sim.mujoco_scene import ContactSettings
+from sim.mujoco.scene import ContactSettings
 
 __all__ = ["EpisodeConfig", "EpisodeResult", "GraspRecord", "Outcome"]
 
@@ -44,7 +44,7 @@ class Outcome(enum.Enum):
 
 @dataclass(frozen=True)
 class EpisodeConfig:
-    """Keyword configuration of :func:`sim.episode.run_episode` (all SI).
+    """Keyword configuration of :func:`sim.mujoco.episode.run_episode` (all SI).
 
     Attributes:
         placement_sigma_position: Std of the object's x and y placement error on the table, m.
@@ -73,7 +73,7 @@ class EpisodeConfig:
         sigma_rotation: Tilt std the observations declare, rad.
         planner_samples: Surface samples of the antipodal grasp planner.
         planning_clearance: Margin by which the gripper must clear the object on every
-            planned motion, m (:func:`sim.episode_setup.plan_episode`).
+            planned motion, m (:func:`sim.mujoco.episode_setup.plan_episode`).
         robust_planning: Check every candidate grasp against the planner's belief and choose the
             most probable plan (``False``: plan for the nominal pose only, as before issue 10).
         plan_sigma_position: The planner's belief about the placement slide, m (std or box
@@ -212,13 +212,13 @@ class EpisodeResult:
         outcome: How it ended.
         message: Why, in words (empty on success).
         observations: Per completed grasp a :class:`estimator.GraspObservation`, in the
-            reference frame ``ref = J1(t2)`` (see :mod:`sim.episode`).
+            reference frame ``ref = J1(t2)`` (see :mod:`sim.mujoco.episode`).
         T_ref_object_true: ``(4, 4)`` MuJoCo's object pose in the reference frame at ``t2``
             (identity-free truth: the TCP site and the object body), or ``None`` if grasp 2
             never completed.
         estimates: Method name to :class:`estimator.PoseEstimate`, every method of
             :data:`estimator.METHODS` and ``"handover_graph"`` (the raw-reading graph,
-            :func:`sim.handover_estimates.handover_estimate`); empty unless the episode
+            :func:`sim.mujoco.handover_estimates.handover_estimate`); empty unless the episode
             succeeded.
         grasps: Per completed grasp its :class:`GraspRecord`.
         slip: ``(2,)`` object motion in hand ``b`` between ``t2`` and ``t3`` ``[m, rad]``.

@@ -1,12 +1,13 @@
 """An episode's estimates with sigmas declared from the error model, and the raw-reading graph.
 
-:func:`sim.episode.run_episode` hands its grasp records here once three grasps are done:
+:func:`sim.mujoco.episode.run_episode` hands its grasp records here once three grasps are done:
 
 * :func:`measured_grasps` turns the records into the raw per-arm readings
   (:class:`estimator.MeasuredGrasp`, each jaw pose in its arm's *modelled* base frame) that a
   real cell logs;
 * :func:`reading_covariances` gives each reading's ``(6, 6)`` covariance from the encoder noise
-  through the TCP Jacobian at the read configuration (:func:`sim.error_model.reading_covariance`);
+  through the TCP Jacobian at the read configuration
+  (:func:`sim.mujoco.error_model.reading_covariance`);
 * :func:`declare_observation_sigmas` sets the static-frame observations' pinned sigmas to the
   contact sigma plus the reading noise that the chaining carries into each grasp's pinned
   components (their correlations are still ignored: that is what those methods assume);
@@ -38,8 +39,8 @@ import estimator
 from estimator import CalibrationResult, GraspObservation, MeasuredGrasp, PoseEstimate, se3
 from planning.dual_arm import DualArmCell
 from planning.plan import RegraspPlan
-from sim.episode_types import GraspRecord
-from sim.error_model import ErrorModel, reading_covariance
+from sim.mujoco.episode_types import GraspRecord
+from sim.mujoco.error_model import ErrorModel, reading_covariance
 
 __all__ = [
     "apply_calibration",

@@ -1,8 +1,8 @@
 """The paper's Table I in simulation: three placements per object, admittance and estimate.
 
-``run_table1()`` runs :func:`sim.episode.run_episode` for the L bar (rows L1–L3) and the diamond
-("tilted") L (TL1–TL3), one seeded random placement per row, and ``format_table1`` prints the
-paper's layout in Markdown. ``regrasp table1 --out docs/table1_sim.md`` writes it.
+``run_table1()`` runs :func:`sim.mujoco.episode.run_episode` for the L bar (rows L1–L3) and the
+diamond ("tilted") L (TL1–TL3), one seeded random placement per row, and ``format_table1`` prints
+the paper's layout in Markdown. ``regrasp table1 --out docs/table1_sim.md`` writes it.
 
 Definitions (SI in the data, mm and degrees in print):
 
@@ -31,8 +31,8 @@ from scipy.spatial.transform import Rotation
 import estimator
 from estimator import se3
 from planning.parts import BUILTIN_PARTS
-from sim.episode import EpisodeResult, Outcome, run_episode
 from sim.errors import SimConfigError
+from sim.mujoco.episode import EpisodeResult, Outcome, run_episode
 
 __all__ = ["PoseDifference", "Table1", "Table1Row", "format_table1", "run_table1",
            "table1_row"]
@@ -50,7 +50,7 @@ _PAPER_OBJECT = {
 
 def _method_order() -> tuple[str, ...]:
     first = [m for m in ("paper", "exact", "casadi", "gtsam") if m in estimator.METHODS]
-    # Every successful episode also has the raw-reading graph (sim.handover_estimates).
+    # Every successful episode also has the raw-reading graph (sim.mujoco.handover_estimates).
     return (*first, *(m for m in estimator.METHODS if m not in first), "handover_graph")
 
 
@@ -183,8 +183,8 @@ def run_table1(*, seeds: Sequence[int] = (0, 1, 2),
         seeds: One task per seed (row ``L1`` is ``seeds[0]``).
         objects: Built-in part names (:data:`planning.parts.BUILTIN_PARTS`); rows are labelled
             by the part's label (the paper's ``L``, ``TL``) and the task number.
-        **episode_config: Keyword arguments of :func:`sim.episode.run_episode` (fields of
-            :class:`sim.episode.EpisodeConfig`, ``cell``).
+        **episode_config: Keyword arguments of :func:`sim.mujoco.episode.run_episode` (fields of
+            :class:`sim.mujoco.episode.EpisodeConfig`, ``cell``).
 
     Returns:
         The :class:`Table1`; failed episodes are rows with their outcome.

@@ -9,7 +9,7 @@
 - :class:`CartesianAdmittance`: eq. (2) at the receiving hand's TCP. The wrist wrench is
   gravity-compensated (the hand's weight ``R_sᵀ(-m g)`` and its moment about the sensor are
   what the sensor reads with no contact), moved to the TCP, fed to
-  :class:`sim.admittance.AdmittanceLaw`, and the compliant TCP pose becomes a joint target by
+  :class:`sim.mujoco.admittance.AdmittanceLaw`, and the compliant TCP pose becomes a joint target by
   damped least squares on pinocchio's TCP Jacobian.
 
 All poses here are in the arm's base frame unless named otherwise; wrenches are
@@ -26,9 +26,9 @@ import numpy as np
 import pinocchio as pin
 
 from planning.ur_kinematics import URKinematics
-from sim.admittance import AdmittanceLaw, AdmittanceState
 from sim.errors import SimConfigError
-from sim.mujoco_scene import SceneIndex
+from sim.mujoco.admittance import AdmittanceLaw, AdmittanceState
+from sim.mujoco.scene import SceneIndex
 
 __all__ = ["CartesianAdmittance", "Gripper", "JointServo", "external_wrench"]
 
@@ -47,7 +47,7 @@ class JointServo:
         damping_ratio: Damping ratio of each joint against its own diagonal inertia at the
             configuration in ``data`` when :meth:`tune` is called.
         encoder: What the joint encoders read at the true angles (``(6,)`` rad in and out,
-            e.g. :meth:`sim.error_model.Sensors.joints`): the servo closes its loop on the
+            e.g. :meth:`sim.mujoco.error_model.Sensors.joints`): the servo closes its loop on the
             reading, as a real controller does; ``None`` reads the true angles.
 
     Attributes:

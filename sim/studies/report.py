@@ -11,8 +11,8 @@ import math
 
 from scipy.stats import chi2
 
-from sim.monte_carlo import MonteCarloResult
-from sim.sweeps import Sweep
+from sim.studies.monte_carlo import MonteCarloResult
+from sim.studies.sweeps import Sweep
 
 __all__ = ["format_sweep", "format_table", "sampling_ranges"]
 

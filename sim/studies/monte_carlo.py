@@ -16,8 +16,8 @@ Reproducibility: trials run in chunks of ``chunk_size``; chunk ``i`` draws from
 ``np.random.SeedSequence(seed).spawn(n_chunks)[i]``, so the numbers (not the run times) are the
 same in-process and on any ``concurrent.futures.Executor``.
 
-The sweeps over one parameter are in :mod:`sim.sweeps`, the text tables in :mod:`sim.report`
-and the full comparison with its CLI in :mod:`sim.experiments`.
+The sweeps over one parameter are in :mod:`sim.studies.sweeps`, the text tables in
+:mod:`sim.studies.report` and the full comparison with its CLI in :mod:`sim.studies.experiments`.
 """
 
 from __future__ import annotations

@@ -1,9 +1,9 @@
 """Monte Carlo sweeps over one parameter: noise scale, angle between jaw axes, slip size.
 
-Each point of a :class:`Sweep` is one :func:`sim.monte_carlo.run_monte_carlo` run; the default
-points are those of :func:`sim.experiments.run_comparison`. A sweep is about the statistics, not
-the run times: it runs ``"gtsam"`` and ``"casadi"`` as one batched maximum-likelihood solve per
-chunk (``MonteCarloConfig.batched_ml``, equal per trial to 1e-9).
+Each point of a :class:`Sweep` is one :func:`sim.studies.monte_carlo.run_monte_carlo` run; the
+default points are those of :func:`sim.studies.experiments.run_comparison`. A sweep is about the
+statistics, not the run times: it runs ``"gtsam"`` and ``"casadi"`` as one batched
+maximum-likelihood solve per chunk (``MonteCarloConfig.batched_ml``, equal per trial to 1e-9).
 """
 
 from __future__ import annotations
@@ -15,12 +15,17 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from sim.monte_carlo import MonteCarloConfig, MonteCarloResult, run_monte_carlo, synthetic_grasps
+from sim.studies.monte_carlo import (
+    MonteCarloConfig,
+    MonteCarloResult,
+    run_monte_carlo,
+    synthetic_grasps,
+)
 
 __all__ = ["Sweep", "sweep_noise", "sweep_non_orthogonality", "sweep_slip"]
 
-#: Default sweep points (those of :func:`sim.experiments.run_comparison`): noise scales, axis
-#: angles, slip sizes x {3, 4 grasps}.
+#: Default sweep points (those of :func:`sim.studies.experiments.run_comparison`): noise scales,
+#: axis angles, slip sizes x {3, 4 grasps}.
 NOISE_SCALES = (0.0, 0.5, 1.0, 2.0, 4.0)
 AXIS_ANGLES = (90.0, 75.0, 60.0, 45.0, 30.0, 20.0)
 SLIP_SIZES = (0.0, 0.5, 1.0, 2.0, 4.0)
@@ -71,7 +76,7 @@ def sweep_non_orthogonality(
 ) -> Sweep:
     """Monte Carlo on synthetic triplets whose axes 2 and 3 are ``alpha`` apart.
 
-    The triplets are :func:`~sim.monte_carlo.synthetic_grasps` at each angle.
+    The triplets are :func:`~sim.studies.monte_carlo.synthetic_grasps` at each angle.
     """
     cfg = replace(config or MonteCarloConfig(), batched_ml=True)
     results = tuple(run_monte_carlo(synthetic_grasps(a), cfg, executor=executor,
