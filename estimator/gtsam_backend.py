@@ -259,18 +259,34 @@ def _require_weighted_observable(
     """Raise if the kernel's weights at ``T`` zero out enough grasps to lose observability."""
     m = _mestimator(robust, threshold)
     norms = [float(np.linalg.norm(grasp_residual(T, o))) for o in observations]
-    kept = [o for o, e in zip(observations, norms, strict=True) if m.weight(e) > 0.0]
-    if len(kept) < len(observations):
-        try:
-            require_observable(kept, prior, rank_tol=rank_tol)
-        except UnobservableError as exc:
-            dropped = [k for k, e in enumerate(norms) if m.weight(e) == 0.0]
-            raise UnobservableError(
-                f"robust kernel {robust!r} (threshold {threshold:.4g}) gives weight 0 to grasps "
-                f"{dropped} (whitened residual norms {np.round(norms, 3).tolist()}): {exc}; "
-                "raise robust_threshold, or use robust='gnc'",
-                directions=exc.directions,
-            ) from exc
+    weights = np.array([m.weight(e) for e in norms])
+    _require_kept_observable(observations, weights, norms, prior, rank_tol,
+                             f"robust kernel {robust!r} (threshold {threshold:.4g})",
+                             "raise robust_threshold, or use robust='gnc'")
+
+
+def _require_kept_observable(
+    observations: Sequence[GraspObservation],
+    weights: np.ndarray,
+    norms: Sequence[float],
+    prior: PosePrior | None,
+    rank_tol: float,
+    who: str,
+    hint: str,
+) -> None:
+    """Raise, saying what dropped them, if the grasps of weight > 0 cannot pin the pose."""
+    kept = [o for o, w in zip(observations, weights, strict=True) if w > 0.0]
+    if len(kept) == len(observations):
+        return
+    try:
+        require_observable(kept, prior, rank_tol=rank_tol)
+    except UnobservableError as exc:
+        dropped = [int(k) for k in np.flatnonzero(np.asarray(weights) == 0.0)]
+        raise UnobservableError(
+            f"{who} gives weight 0 to grasps {dropped} (whitened residual norms "
+            f"{np.round(norms, 3).tolist()}), and the rest cannot pin the pose: {exc}; {hint}",
+            directions=exc.directions,
+        ) from exc
 
 
 def _scaled_step(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values) -> gtsam.VectorValues:
@@ -381,8 +397,11 @@ def estimate_gtsam(
 
         gnc = gnc_tls(solve, T0, len(obs), threshold=threshold)
         weights = gnc.weights
-        inliers = [o for o, w in zip(obs, weights, strict=True) if w > 0]
-        require_observable(inliers, pr, rank_tol=rank_tol)
+        norms = np.linalg.norm(stacked_residuals(gnc.T_ref_object, obs), axis=1)
+        _require_kept_observable(obs, weights, norms, pr, rank_tol,
+                                 f"robust='gnc' (threshold {threshold:.4g})",
+                                 "add grasps so that the inliers alone pin the pose, or use "
+                                 "robust='huber', which never gives weight 0")
         graph = _graph(obs, pr, weights, factors=fac, J0=J0)
         T, its, cost, values = _optimise_values(graph, gnc.T_ref_object, max_iterations)
         iterations = gnc.inner_iterations + its

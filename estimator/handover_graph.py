@@ -77,13 +77,12 @@ from estimator.errors import (
     ConvergenceError,
     InvalidObservationError,
     InvalidOptionError,
-    UnobservableError,
     check_number,
     named_solver_errors,
 )
 from estimator.gtsam_backend import lm_params
 from estimator.measurement import PINNED
-from estimator.observability import RANK_TOL, describe_twist, observability
+from estimator.observability import RANK_TOL, observability, unobservable_error
 from estimator.types import (
     DEFAULT_SIGMA_ROTATION,
     DEFAULT_SIGMA_TRANSLATION,
@@ -408,14 +407,9 @@ def estimate_handover(
     J_red = J0 - J_rest @ np.linalg.lstsq(J_rest, J0, rcond=None)[0]
     s, rank, null = observability(J_red, rank_tol)
     if rank < 6:
-        words = "; ".join(describe_twist(null[:, i]) for i in range(null.shape[1]))
-        raise UnobservableError(
-            f"the {tg.n_grasps} grasps do not pin the object pose: {6 - rank} unobservable "
-            f"direction(s) at grasp 1: {words} (singular values "
-            f"{np.array2string(np.abs(s), precision=3)}); add a grasp whose jaw axis breaks the "
-            "degeneracy",
-            directions=null,
-        )
+        raise unobservable_error(
+            f"the {tg.n_grasps} grasps do not pin the object pose at grasp 1", s, null,
+            "add a grasp whose jaw axis breaks the degeneracy")
     covariance = gtsam.Marginals(tg.graph, values).marginalCovariance(_object_key(0, 0))
     total = float(r @ r)
     dof = 3 * tg.n_grasps - 6

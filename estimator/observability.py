@@ -37,6 +37,7 @@ __all__ = [
     "observability",
     "require_observable",
     "stacked_jacobian",
+    "unobservable_error",
 ]
 
 #: Relative singular value of the whitened Jacobian below which a direction is unobservable.
@@ -202,11 +203,26 @@ def checked_observability(
     J0 = information_jacobian(observations, prior)
     s, rank, N = observability(J0, rank_tol, equilibrate=True)
     if rank < 6:
-        words = "; ".join(describe_twist(N[:, i]) for i in range(N.shape[1]))
-        raise UnobservableError(
-            f"the {len(observations)} grasps do not pin the pose: {6 - rank} unobservable "
-            f"direction(s): {words} (singular values {np.array2string(np.abs(s), precision=3)}); "
-            "add a grasp whose jaw axis breaks the degeneracy, or give a prior",
-            directions=N,
-        )
+        raise unobservable_error(
+            f"the {len(observations)} grasps do not pin the pose", s, N,
+            "add a grasp whose jaw axis breaks the degeneracy, or give a prior")
     return J0, s, rank, N
+
+
+def unobservable_error(what: str, s: np.ndarray, N: np.ndarray, hint: str) -> UnobservableError:
+    """The :class:`UnobservableError` of a rank-deficient problem, its directions in words.
+
+    Args:
+        what: What does not pin what, e.g. ``"the 3 grasps do not pin the pose"``.
+        s: ``(6,) float``, the singular values (equilibrated, as :func:`observability` gives).
+        N: ``(6, k) float``, the null space: one body twist per unobservable direction.
+        hint: What would fix it, one clause.
+    """
+    words = "; ".join(describe_twist(N[:, i]) for i in range(N.shape[1]))
+    # abs: a zero singular value from LAPACK can print as "-0.".
+    values = np.array2string(np.abs(s), precision=3)
+    return UnobservableError(
+        f"{what}: {N.shape[1]} unobservable direction(s): {words} (singular values {values}); "
+        f"{hint}",
+        directions=N,
+    )

@@ -245,3 +245,15 @@ def test_covariance_from_the_shared_linearisation_is_gtsams_marginal(case):
             gtsam.Marginals(linear, values).marginalCovariance(_KEY), marginal,
             rtol=1e-11, atol=1e-12 * np.abs(marginal).max(),
         )
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_gnc_that_rejects_too_many_grasps_says_so(seed):
+    # A threshold far below the noise: GNC gives weight 0 to every grasp it can, and the error
+    # must say that the kernel dropped them, not only that the pose is unobservable.
+    obs = simulate_grasps(L_BAR_4, np.random.default_rng(seed)).observations
+    with pytest.raises(estimator.UnobservableError, match=r"robust='gnc' .* gives weight 0 to "
+                       r"grasps \[[0-9, ]+\] .*the rest cannot pin the pose") as info:
+        estimator.estimate(obs, method="gtsam", robust="gnc", robust_threshold=1e-3)
+    assert "-0." not in str(info.value)
+    assert info.value.directions.shape[0] == 6
