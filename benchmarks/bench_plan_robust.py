@@ -20,9 +20,8 @@ import time
 import numpy as np
 
 from planning.dual_arm import DualArmCell
-from planning.errors import PlanningError
+from planning.errors import PlanningError, UncertifiedPlanError
 from planning.parts import resolve_part
-from planning.plan import UncertifiedPlanError
 from planning.uncertainty import PlacementBelief
 from sim.mujoco.episode_setup import plan_episode
 

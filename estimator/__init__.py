@@ -47,37 +47,31 @@ from estimator.errors import (
     DegenerateGraspsError,
     EstimatorError,
     IllConditionedError,
+    ImplausibleUnitsError,
+    InvalidCriterionError,
     InvalidObservationError,
     InvalidOptionError,
     InvalidPoseError,
     InvalidPriorError,
+    LogFormatError,
+    LogFormatWarning,
+    UnattributableOutlierError,
     UnknownMethodError,
     UnknownRobustKernelError,
     UnobservableError,
 )
 from estimator.geometry import check_spanning
 from estimator.information import (
-    InvalidCriterionError,
     criterion_score,
     information_matrix,
     rank_candidates,
     triplet_information,
 )
-from estimator.logfile import (
-    LogFormatError,
-    LogFormatWarning,
-    RegraspLog,
-    dump_log,
-    dumps_log,
-    load_log,
-    loads_log,
-    log_schema,
-)
+from estimator.logfile import RegraspLog, dump_log, dumps_log, load_log, loads_log, log_schema
 from estimator.measurement import PINNED, commanded_poses, grasp_error, grasp_residual
 from estimator.observability import describe_twist
-from estimator.plausibility import ImplausibleUnitsError
 from estimator.problem import PosePrior
-from estimator.reliability import STATES, Reliability, UnattributableOutlierError
+from estimator.reliability import STATES, Reliability
 from estimator.robust import ROBUST_KERNELS
 from estimator.symmetry import FLIP, resolve_symmetry
 from estimator.types import EstimateInfo, GraspObservation, PoseEstimate

@@ -53,8 +53,10 @@ from scipy import special
 from estimator import se3
 from estimator.closed_form import estimate_exact
 from estimator.errors import (
-    EstimatorError,
+    CalibrationError,
+    InconsistentBiasModelError,
     InvalidOptionError,
+    UnobservableBiasError,
     check_number,
     named_solver_errors,
 )
@@ -64,10 +66,7 @@ from estimator.measurement import PINNED
 from estimator.types import GraspObservation
 
 __all__ = [
-    "CalibrationError",
     "CalibrationResult",
-    "InconsistentBiasModelError",
-    "UnobservableBiasError",
     "apply_arm_bias",
     "assess_bias",
     "bias_residual",
@@ -76,37 +75,6 @@ __all__ = [
 ]
 
 _PINNED = list(PINNED)
-
-
-class CalibrationError(EstimatorError, ValueError):
-    """The calibration's input is unusable (no grasp of the biased arm, no trials, ...)."""
-
-
-class UnobservableBiasError(CalibrationError):
-    """The trials do not pin some components of the bias.
-
-    Attributes:
-        directions: One sentence per unobservable or poorly determined direction.
-        result: The :class:`CalibrationResult` computed anyway (gauge-fixed at ``initial`` in
-            the unobservable directions), for inspection.
-    """
-
-    def __init__(self, message: str, directions: tuple[str, ...], result: CalibrationResult):
-        super().__init__(message)
-        self.directions = directions
-        self.result = result
-
-
-class InconsistentBiasModelError(CalibrationError):
-    """The fitted bias leaves residuals far beyond their noise: the data do not fit the model.
-
-    Attributes:
-        result: The :class:`CalibrationResult` computed anyway, for inspection.
-    """
-
-    def __init__(self, message: str, result: CalibrationResult):
-        super().__init__(message)
-        self.result = result
 
 
 @dataclass(frozen=True, eq=False)

@@ -37,7 +37,7 @@ import numpy as np
 
 from estimator import se3
 from estimator.conditioning import scaled_covariance
-from estimator.errors import check_number
+from estimator.errors import UnattributableOutlierError, check_number
 from estimator.geometry import check_observations
 from estimator.observability import (
     RANK_TOL,
@@ -139,8 +139,6 @@ class Diagnostics:
 
         Trusted: ``"consistent"`` or ``"rejected_identified"``.
         """
-        from estimator.reliability import UnattributableOutlierError
-
         rel = self.reliability
         if rel is None:
             raise UnattributableOutlierError("the pose is unobservable: nothing can be checked")

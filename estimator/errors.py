@@ -9,22 +9,34 @@ numerically indeterminate system, an inconsistency no grasp can be blamed for) i
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import ParamSpec, TypeVar
+from typing import TYPE_CHECKING, ParamSpec, TypeVar
+
+if TYPE_CHECKING:
+    from estimator.calibration import CalibrationResult
+    from estimator.reliability import Reliability
 
 P = ParamSpec("P")
 R = TypeVar("R")
 
 __all__ = [
+    "CalibrationError",
     "ConvergenceError",
     "DegenerateGraspsError",
     "EstimatorError",
     "IllConditionedError",
+    "ImplausibleUnitsError",
+    "InconsistentBiasModelError",
+    "InvalidCriterionError",
     "InvalidObservationError",
     "InvalidOptionError",
     "InvalidPoseError",
     "InvalidPriorError",
+    "LogFormatError",
+    "LogFormatWarning",
+    "UnattributableOutlierError",
     "UnknownMethodError",
     "UnknownRobustKernelError",
+    "UnobservableBiasError",
     "UnobservableError",
     "check_number",
     "named_solver_errors",
@@ -136,3 +148,61 @@ def check_number(name: str, value: object, *, low: float, high: float = float("i
         kind = "an integer" if integer else "a number"
         lo = "(" if low_open else "["
         raise InvalidOptionError(f"{name} must be {kind} in {lo}{low}, {high}), got {value!r}")
+
+
+class CalibrationError(EstimatorError, ValueError):
+    """The calibration's input is unusable (no grasp of the biased arm, no trials, ...)."""
+
+
+class UnobservableBiasError(CalibrationError):
+    """The trials do not pin some components of the bias.
+
+    Attributes:
+        directions: One sentence per unobservable or poorly determined direction.
+        result: The :class:`CalibrationResult` computed anyway (gauge-fixed at ``initial`` in
+            the unobservable directions), for inspection.
+    """
+
+    def __init__(self, message: str, directions: tuple[str, ...], result: CalibrationResult):
+        super().__init__(message)
+        self.directions = directions
+        self.result = result
+
+
+class InconsistentBiasModelError(CalibrationError):
+    """The fitted bias leaves residuals far beyond their noise: the data do not fit the model.
+
+    Attributes:
+        result: The :class:`CalibrationResult` computed anyway, for inspection.
+    """
+
+    def __init__(self, message: str, result: CalibrationResult):
+        super().__init__(message)
+        self.result = result
+
+
+class UnattributableOutlierError(EstimatorError, RuntimeError):
+    """The grasps are inconsistent and the data cannot say which grasp is wrong.
+
+    ``reliability`` holds the :class:`Reliability` that concluded it.
+    """
+
+    def __init__(self, message: str, reliability: Reliability | None = None) -> None:
+        super().__init__(message)
+        self.reliability = reliability
+
+
+class ImplausibleUnitsError(InvalidObservationError):
+    """The grasps' geometry says that poses are in different (or wrong) units."""
+
+
+class InvalidCriterionError(EstimatorError, ValueError):
+    """An optimal-design criterion name that is not ``"d"``, ``"a"`` or ``"e"``."""
+
+
+class LogFormatError(EstimatorError, ValueError):
+    """A regrasp log file is malformed; the message names the field and the line."""
+
+
+class LogFormatWarning(UserWarning):
+    """A log was read with ``strict=False`` and has fields the format does not define."""

@@ -65,15 +65,11 @@ import numpy as np
 from scipy import special
 
 from estimator import se3
-from estimator.calibration import (
-    CalibrationError,
-    CalibrationResult,
-    assess_bias,
-    check_calibration_options,
-)
+from estimator.calibration import CalibrationResult, assess_bias, check_calibration_options
 from estimator.chaining import MeasuredGrasp, chain_handovers
 from estimator.closed_form import estimate_exact
 from estimator.errors import (
+    CalibrationError,
     ConvergenceError,
     InvalidObservationError,
     InvalidOptionError,

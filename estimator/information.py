@@ -29,26 +29,16 @@ from typing import Literal
 import numpy as np
 
 from estimator import se3
-from estimator.errors import EstimatorError, InvalidObservationError
+from estimator.errors import InvalidCriterionError, InvalidObservationError
 from estimator.measurement import PINNED, grasp_residual
 from estimator.types import DEFAULT_SIGMA_ROTATION, DEFAULT_SIGMA_TRANSLATION, GraspObservation
 
-__all__ = [
-    "InvalidCriterionError",
-    "criterion_score",
-    "information_matrix",
-    "rank_candidates",
-    "triplet_information",
-]
+__all__ = ["criterion_score", "information_matrix", "rank_candidates", "triplet_information"]
 
 #: Eigenvalue ratio below which an information matrix counts as singular.
 SINGULAR_RTOL = 1e-12
 
 Criterion = Literal["d", "a", "e"]
-
-
-class InvalidCriterionError(EstimatorError, ValueError):
-    """An optimal-design criterion name that is not ``"d"``, ``"a"`` or ``"e"``."""
 
 
 def _planned_jacobian(

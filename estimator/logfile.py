@@ -35,7 +35,7 @@ from typing import Any
 import numpy as np
 
 from estimator.chaining import MeasuredGrasp, chain_handovers
-from estimator.errors import EstimatorError
+from estimator.errors import EstimatorError, LogFormatError, LogFormatWarning
 from estimator.se3 import ORTHONORMAL_TOL, validate_pose
 from estimator.types import DEFAULT_SIGMA_ROTATION, DEFAULT_SIGMA_TRANSLATION, GraspObservation
 
@@ -43,8 +43,6 @@ __all__ = [
     "FORMAT_NAME",
     "FORMAT_VERSION",
     "ROTATION_TOL",
-    "LogFormatError",
-    "LogFormatWarning",
     "RegraspLog",
     "dump_log",
     "dumps_log",
@@ -59,14 +57,6 @@ FORMAT_VERSION = 1
 #: Largest ``max|R^T R - I|`` of a logged rotation that is projected onto the nearest rotation
 #: (a pose printed with five decimals is off by about 1e-5); larger ones are refused.
 ROTATION_TOL = 1e-4
-
-
-class LogFormatError(EstimatorError, ValueError):
-    """A regrasp log file is malformed; the message names the field and the line."""
-
-
-class LogFormatWarning(UserWarning):
-    """A log was read with ``strict=False`` and has fields the format does not define."""
 
 
 @functools.cache

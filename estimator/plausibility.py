@@ -21,10 +21,10 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from estimator.errors import InvalidObservationError
+from estimator.errors import ImplausibleUnitsError, InvalidObservationError
 from estimator.types import SIGMA_RANGE, GraspObservation
 
-__all__ = ["MAX_SPAN", "ImplausibleUnitsError", "check_sigmas", "check_units"]
+__all__ = ["MAX_SPAN", "check_sigmas", "check_units"]
 
 #: Largest distance between two jaw centres of one plan accepted as metres, m.
 MAX_SPAN = 10.0
@@ -33,10 +33,6 @@ _RATIO = 4.0
 #: ... provided the mean separations differ by more than this, m (slides are millimetres).
 _SLACK = 0.02
 _UNITS = {1: ("m", "dm"), 2: ("m", "cm"), 3: ("m", "mm")}
-
-
-class ImplausibleUnitsError(InvalidObservationError):
-    """The grasps' geometry says that poses are in different (or wrong) units."""
 
 
 def _separations(points: np.ndarray) -> np.ndarray:

@@ -40,7 +40,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from estimator import kernels, se3
-from estimator.errors import EstimatorError
+from estimator.errors import UnattributableOutlierError
 from estimator.observability import information_jacobian, observability
 from estimator.stats import chi2_sf
 from estimator.types import GraspObservation, frozen_array
@@ -50,7 +50,6 @@ __all__ = [
     "SEPARABLE_MAX_CORRELATION",
     "STATES",
     "Reliability",
-    "UnattributableOutlierError",
     "assess",
     "geometry_reliability",
 ]
@@ -96,18 +95,6 @@ _CANDIDATES = np.array(
      [0, 1, -1], [1, 1, 1], [1, 1, -1], [1, -1, 1], [-1, 1, 1]], dtype=float)
 _CANDIDATES /= np.linalg.norm(_CANDIDATES, axis=1, keepdims=True)
 _AXES = ("x", "y", "z")
-
-
-class UnattributableOutlierError(EstimatorError, RuntimeError):
-    """The grasps are inconsistent and the data cannot say which grasp is wrong.
-
-    ``reliability`` holds the :class:`Reliability` that concluded it.
-    """
-
-    def __init__(self, message: str, reliability: Reliability | None = None) -> None:
-        super().__init__(message)
-        self.reliability = reliability
-
 
 
 @dataclass(frozen=True, eq=False)

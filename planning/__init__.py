@@ -19,9 +19,11 @@ from planning.errors import (
     MeshVolumeError,
     MeshWindingError,
     NoGraspError,
+    NoHandoverPlanError,
     NoTripletError,
     PlanningError,
     UnknownObjectError,
+    UnreachablePoseError,
 )
 from planning.gripper import Box, HandE
 from planning.grouping import canonical_axis, group_by_axis
@@ -29,7 +31,6 @@ from planning.handover import (
     GraspStep,
     HandoverConfig,
     Motion,
-    NoHandoverPlanError,
     RegraspPlan,
     check_motion,
     handover_poses,
@@ -58,7 +59,7 @@ from planning.robot_description import (
 )
 from planning.triplets import rank_triplets, triplet_score
 from planning.types import Grasp, GraspGroup, Triplet
-from planning.ur_kinematics import UnreachablePoseError, URKinematics, dh_fk, ur_ik
+from planning.ur_kinematics import URKinematics, dh_fk, ur_ik
 from planning.visualize import export_grasps_glb, plot_grasps_png
 
 __all__ = [

@@ -8,6 +8,12 @@ for valid input (no grasp, no spanning triplet, no two-arm plan, an unreachable 
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from planning.plan import RegraspPlan
+
+
 __all__ = [
     "ConfigError",
     "MeshError",
@@ -16,9 +22,12 @@ __all__ = [
     "MeshVolumeError",
     "MeshWindingError",
     "NoGraspError",
+    "NoHandoverPlanError",
     "NoTripletError",
     "PlanningError",
+    "UncertifiedPlanError",
     "UnknownObjectError",
+    "UnreachablePoseError",
 ]
 
 
@@ -60,3 +69,38 @@ class NoTripletError(PlanningError, RuntimeError):
 
 class UnknownObjectError(PlanningError, ValueError):
     """A built-in object name that does not exist."""
+
+
+class NoHandoverPlanError(PlanningError, RuntimeError):
+    """No triplet gave a feasible plan; ``counts`` says how many nodes failed at which stage.
+
+    Attributes:
+        counts: Stage name to number of failed nodes: ``"ik"`` (no IK branch in the limits),
+            ``"collision"`` (every branch of a single arm collides), ``"arms"`` (the two arms or
+            the object between them collide), ``"motion"`` (an interpolated motion collides).
+    """
+
+    def __init__(self, message: str, counts: dict[str, int]) -> None:
+        super().__init__(message)
+        self.counts = dict(counts)
+
+
+class UncertifiedPlanError(NoHandoverPlanError):
+    """Plans exist, but none reaches the requested success probability under the belief.
+
+    Raised before any motion. ``best`` is the most probable plan found (its
+    ``step_probabilities`` and ``certificate`` say how far it falls short).
+
+    Attributes:
+        best: The best :class:`RegraspPlan` found.
+        requested: The requested plan success probability.
+    """
+
+    def __init__(self, message: str, best: RegraspPlan, requested: float) -> None:
+        super().__init__(message, dict(best.failures))
+        self.best = best
+        self.requested = requested
+
+
+class UnreachablePoseError(PlanningError, RuntimeError):
+    """No IK solution exists for a pose (out of reach, or only outside the joint limits)."""

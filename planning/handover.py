@@ -31,15 +31,8 @@ from scipy.spatial.transform import Rotation
 
 from estimator import kernels, se3
 from planning.dual_arm import ArmState, DualArmCell, ObjectCollider
-from planning.errors import ConfigError
-from planning.plan import (
-    GraspStep,
-    HandoverConfig,
-    Motion,
-    NoHandoverPlanError,
-    RegraspPlan,
-    UncertifiedPlanError,
-)
+from planning.errors import ConfigError, NoHandoverPlanError, UncertifiedPlanError
+from planning.plan import GraspStep, HandoverConfig, Motion, RegraspPlan
 from planning.types import Grasp, Triplet
 from planning.uncertainty import RobustChecker, StepCheck, certify, first_step, next_step
 from planning.ur_kinematics import closest_equivalent

@@ -13,49 +13,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from planning.errors import ConfigError, PlanningError
+from planning.errors import ConfigError
 from planning.types import Grasp, Triplet
 from planning.uncertainty import PlacementBelief
 
-__all__ = [
-    "GraspStep",
-    "HandoverConfig",
-    "Motion",
-    "NoHandoverPlanError",
-    "RegraspPlan",
-    "UncertifiedPlanError",
-]
-
-
-class NoHandoverPlanError(PlanningError, RuntimeError):
-    """No triplet gave a feasible plan; ``counts`` says how many nodes failed at which stage.
-
-    Attributes:
-        counts: Stage name to number of failed nodes: ``"ik"`` (no IK branch in the limits),
-            ``"collision"`` (every branch of a single arm collides), ``"arms"`` (the two arms or
-            the object between them collide), ``"motion"`` (an interpolated motion collides).
-    """
-
-    def __init__(self, message: str, counts: dict[str, int]) -> None:
-        super().__init__(message)
-        self.counts = dict(counts)
-
-
-class UncertifiedPlanError(NoHandoverPlanError):
-    """Plans exist, but none reaches the requested success probability under the belief.
-
-    Raised before any motion. ``best`` is the most probable plan found (its
-    ``step_probabilities`` and ``certificate`` say how far it falls short).
-
-    Attributes:
-        best: The best :class:`RegraspPlan` found.
-        requested: The requested plan success probability.
-    """
-
-    def __init__(self, message: str, best: RegraspPlan, requested: float) -> None:
-        super().__init__(message, dict(best.failures))
-        self.best = best
-        self.requested = requested
+__all__ = ["GraspStep", "HandoverConfig", "Motion", "RegraspPlan"]
 
 
 @dataclass(frozen=True)

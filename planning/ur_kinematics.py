@@ -24,28 +24,16 @@ import numpy as np
 import pinocchio as pin
 
 from estimator import se3
-from planning.errors import PlanningError
+from planning.errors import UnreachablePoseError
 from planning.gripper import HandE
 from planning.robot_description import FINGER_JOINTS, UR3E, URParameters, arm_mjcf
 
-__all__ = [
-    "URKinematics",
-    "UnreachablePoseError",
-    "closest_equivalent",
-    "dh_fk",
-    "dh_link_frames",
-    "ur_ik",
-    "wrap_to_pi",
-]
+__all__ = ["URKinematics", "closest_equivalent", "dh_fk", "dh_link_frames", "ur_ik", "wrap_to_pi"]
 
 _TWO_PI = 2.0 * np.pi
 # Slack on the arccos arguments: a pose generated exactly at a singular boundary (a stretched
 # elbow, the shoulder cylinder r = d4) must not be rejected for a rounding error.
 _ACOS_SLACK = 1e-10
-
-
-class UnreachablePoseError(PlanningError, RuntimeError):
-    """No IK solution exists for a pose (out of reach, or only outside the joint limits)."""
 
 
 def wrap_to_pi(q: np.ndarray) -> np.ndarray:

@@ -7,6 +7,14 @@ estimator's tests and sweeps. The MuJoCo names are imported on first use, so tha
 does not load MuJoCo (whose GL back end is chosen at import through ``MUJOCO_GL``).
 """
 
+from sim.errors import (
+    AdmittanceParameterError,
+    CalibrationFileError,
+    SceneError,
+    SimConfigError,
+    SimError,
+    VideoError,
+)
 from sim.kinematic import (
     HandoverReadings,
     KinematicConfig,
@@ -48,6 +56,8 @@ def __getattr__(name: str) -> object:
 
 
 __all__ = [
+    "AdmittanceParameterError",
+    "CalibrationFileError",
     "EpisodeConfig",
     "EpisodeResult",
     "ErrorModel",
@@ -59,8 +69,12 @@ __all__ = [
     "MonteCarloConfig",
     "MonteCarloResult",
     "Outcome",
+    "SceneError",
+    "SimConfigError",
+    "SimError",
     "Sweep",
     "Table1",
+    "VideoError",
     "calibrate_arm_base",
     "calibration_episodes",
     "format_table",

@@ -29,13 +29,12 @@ import numpy as np
 
 import estimator
 from estimator import CalibrationResult, RegraspLog, se3
-from sim.errors import SimError
+from sim.errors import CalibrationFileError
 
 __all__ = [
     "CALIBRATION_FORMAT",
     "CALIBRATION_VERSION",
     "Calibration",
-    "CalibrationFileError",
     "calibrate_log",
     "corrected_bases",
     "dumps_calibration",
@@ -45,10 +44,6 @@ __all__ = [
 
 CALIBRATION_FORMAT = "bimanual-regrasp-calibration"
 CALIBRATION_VERSION = 1
-
-
-class CalibrationFileError(SimError, ValueError):
-    """A calibration file is malformed or does not fit the log; the message names the field."""
 
 
 @dataclasses.dataclass(frozen=True, eq=False)

@@ -1,14 +1,20 @@
 """Exceptions of the simulation package: one root, one named subclass per kind of failure.
 
 Every exception is a :class:`SimError`; all of them are bad input or broken models, so they are
-also a :class:`ValueError`. A failed *episode* (the
-object dropped, a grasp never closed) is not an exception: it is the ``outcome`` of the
-:class:`sim.mujoco.episode.EpisodeResult`. Exceptions are for bad input and broken models.
+also a :class:`ValueError`. A failed *episode* (the object dropped, a grasp never closed) is not
+an exception: it is the ``outcome`` of the :class:`sim.EpisodeResult`.
 """
 
 from __future__ import annotations
 
-__all__ = ["AdmittanceParameterError", "SceneError", "SimConfigError", "SimError", "VideoError"]
+__all__ = [
+    "AdmittanceParameterError",
+    "CalibrationFileError",
+    "SceneError",
+    "SimConfigError",
+    "SimError",
+    "VideoError",
+]
 
 
 class SimError(Exception):
@@ -29,3 +35,7 @@ class SimConfigError(SimError, ValueError):
 
 class VideoError(SimError, ValueError):
     """A video cannot be written: an unknown file suffix, or no frames."""
+
+
+class CalibrationFileError(SimError, ValueError):
+    """A calibration file is malformed or does not fit the log; the message names the field."""

@@ -14,8 +14,8 @@ import trimesh
 import estimator
 import planning
 from planning.dual_arm import DualArmCell, yaw_pose
+from planning.errors import UnreachablePoseError
 from planning.paper_grasps import jaw_frame, paper_grasps
-from planning.ur_kinematics import UnreachablePoseError
 from sim.errors import SimError
 from sim.kinematic import KinematicConfig, simulate_grasps
 from sim.studies.monte_carlo import MonteCarloConfig

@@ -11,14 +11,12 @@ from scipy.spatial.transform import Rotation
 
 from estimator import se3
 from estimator.calibration import (
-    CalibrationError,
-    InconsistentBiasModelError,
-    UnobservableBiasError,
     apply_arm_bias,
     bias_residual,
     calibrate_arm_bias,
     correct_arm_bias,
 )
+from estimator.errors import CalibrationError, InconsistentBiasModelError, UnobservableBiasError
 from planning.paper_grasps import jaw_frame, paper_grasps
 from sim.kinematic import KinematicConfig, simulate_grasps
 

@@ -9,13 +9,13 @@ import estimator
 from estimator import se3
 from planning.paper_grasps import jaw_frame, paper_grasps
 from sim.calibration_file import (
-    CalibrationFileError,
     calibrate_log,
     dumps_calibration,
     load_calibration,
     loads_calibration,
 )
 from sim.cli import main
+from sim.errors import CalibrationFileError
 from sim.kinematic import KinematicConfig, simulate_handover_readings
 from sim.mujoco.arm_base_log import dump_arm_base_log, dumps_arm_base_log
 

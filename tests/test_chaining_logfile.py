@@ -9,7 +9,8 @@ from conftest import random_pose
 import estimator
 from estimator import se3
 from estimator.chaining import MeasuredGrasp, chain_handovers
-from estimator.logfile import LogFormatError, dump_log, dumps_log, load_log, loads_log
+from estimator.errors import LogFormatError
+from estimator.logfile import dump_log, dumps_log, load_log, loads_log
 from planning.paper_grasps import paper_grasps
 from sim.kinematic import simulate_grasps
 

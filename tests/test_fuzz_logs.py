@@ -7,7 +7,8 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from estimator.logfile import LogFormatError, RegraspLog, dumps_log, loads_log, log_schema
+from estimator.errors import LogFormatError
+from estimator.logfile import RegraspLog, dumps_log, loads_log, log_schema
 from planning.paper_grasps import paper_grasps
 from sim.kinematic import simulate_grasps
 

@@ -9,8 +9,8 @@ import trimesh
 
 from planning import HandE, group_by_axis, l_bar, plan_grasps, rank_triplets
 from planning.dual_arm import ArmState, DualArmCell, ObjectCollider, yaw_pose
-from planning.errors import ConfigError, PlanningError
-from planning.handover import NoHandoverPlanError, check_motion, plan_handover
+from planning.errors import ConfigError, NoHandoverPlanError, PlanningError
+from planning.handover import check_motion, plan_handover
 from planning.plan_visual import export_plan_glb, plan_figure, plot_plan_png
 
 

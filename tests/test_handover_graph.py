@@ -11,8 +11,9 @@ from scipy.spatial.transform import Rotation
 
 import estimator
 from estimator import se3
-from estimator.calibration import InconsistentBiasModelError, calibrate_arm_bias
+from estimator.calibration import calibrate_arm_bias
 from estimator.chaining import MeasuredGrasp, chain_handovers
+from estimator.errors import InconsistentBiasModelError
 from estimator.handover_graph import (
     _jaw_key,
     _object_key,

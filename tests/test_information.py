@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from estimator import GraspObservation, grasp_residual, se3
+from estimator.errors import InvalidCriterionError
 from estimator.information import (
-    InvalidCriterionError,
     criterion_score,
     information_matrix,
     rank_candidates,

@@ -7,14 +7,8 @@ import numpy as np
 import pytest
 
 from estimator import se3
-from estimator.logfile import (
-    LogFormatError,
-    LogFormatWarning,
-    dumps_log,
-    load_log,
-    loads_log,
-    log_schema,
-)
+from estimator.errors import LogFormatError, LogFormatWarning
+from estimator.logfile import dumps_log, load_log, loads_log, log_schema
 from planning.paper_grasps import paper_grasps
 from sim.kinematic import simulate_grasps
 

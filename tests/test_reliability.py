@@ -7,7 +7,8 @@ import pytest
 
 import estimator
 from estimator import se3
-from estimator.reliability import LAMBDA0, UnattributableOutlierError, geometry_reliability
+from estimator.errors import UnattributableOutlierError
+from estimator.reliability import LAMBDA0, geometry_reliability
 from sim.studies.outlier_study import grasp_set, outlier_trial
 
 RNG_SEED = 20261215

@@ -10,8 +10,8 @@ import pytest
 from estimator import se3
 from planning import HandE, group_by_axis, l_bar, plan_grasps, rank_triplets
 from planning.dual_arm import DualArmCell
-from planning.errors import ConfigError
-from planning.handover import UncertifiedPlanError, plan_handover
+from planning.errors import ConfigError, UncertifiedPlanError
+from planning.handover import plan_handover
 from planning.types import Grasp
 from planning.uncertainty import (
     PlacementBelief,

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from planning.errors import PlanningError
+from planning.errors import PlanningError, UnreachablePoseError
 from planning.gripper import HandE
 from planning.robot_description import (
     ARM_JOINTS,
@@ -13,14 +13,7 @@ from planning.robot_description import (
     arm_mjcf,
     joint_names,
 )
-from planning.ur_kinematics import (
-    UnreachablePoseError,
-    URKinematics,
-    closest_equivalent,
-    dh_fk,
-    ur_ik,
-    wrap_to_pi,
-)
+from planning.ur_kinematics import URKinematics, closest_equivalent, dh_fk, ur_ik, wrap_to_pi
 
 
 def _dh_reference(q: np.ndarray) -> np.ndarray:

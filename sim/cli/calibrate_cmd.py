@@ -11,7 +11,8 @@ import numpy as np
 
 import estimator
 from estimator import se3
-from sim.calibration_file import CalibrationFileError, dumps_calibration
+from sim.calibration_file import dumps_calibration
+from sim.errors import CalibrationFileError
 
 __all__ = ["add_parser", "run"]
 

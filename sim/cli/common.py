@@ -14,8 +14,7 @@ import numpy as np
 from tqdm import tqdm
 
 from estimator import kernels
-from planning.errors import MeshError
-from planning.handover import NoHandoverPlanError
+from planning.errors import MeshError, NoHandoverPlanError
 from planning.parts import Part, get_part, load_part, part_names
 
 __all__ = [

@@ -12,7 +12,8 @@ import numpy as np
 import estimator
 import planning
 from planning.dual_arm import DualArmCell, yaw_pose
-from planning.handover import NoHandoverPlanError, RegraspPlan, plan_handover
+from planning.errors import NoHandoverPlanError
+from planning.handover import RegraspPlan, plan_handover
 from planning.parts import Part
 from planning.plan_visual import export_plan_glb, plot_plan_png
 from sim.cli.common import add_part_arguments, out_dir, part_from_args, with_suggestion

@@ -11,7 +11,7 @@ import numpy as np
 
 import estimator
 from planning.dual_arm import DualArmCell
-from planning.handover import NoHandoverPlanError
+from planning.errors import NoHandoverPlanError
 from sim.cli.common import add_part_arguments, out_dir, part_from_args, part_name, with_suggestion
 from sim.cli.estimate_cmd import format_estimate
 from sim.cli.serialize import estimate_to_dict, to_jsonable

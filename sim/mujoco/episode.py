@@ -38,9 +38,9 @@ import trimesh
 import estimator
 from estimator import PINNED, GraspObservation, PoseEstimate, se3
 from planning.dual_arm import DualArmCell
-from planning.errors import PlanningError
+from planning.errors import PlanningError, UncertifiedPlanError
 from planning.parts import Part
-from planning.plan import RegraspPlan, UncertifiedPlanError
+from planning.plan import RegraspPlan
 from planning.ur_kinematics import URKinematics
 from sim.errors import SimConfigError
 from sim.mujoco.admittance import AdmittanceLaw, AdmittanceParams
