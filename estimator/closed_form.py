@@ -215,7 +215,7 @@ def estimate_paper(
     T_ref_object_ideal1 = o1.T_ref_grasp @ T_g1_object_sim
     r_g1 = o1.T_ref_grasp[:3, :3]
 
-    # (7): the spin about grasp 1's jaw axis (column 2), from grasp 2's rotation difference.
+    # (7): the spin about grasp 1's jaw axis (its y axis), from grasp 2's rotation difference.
     R_ref_g2 = o2.T_ref_grasp[:3, :3]
     R_diff = R_ref_g2 @ T_ref_g2_cmd[:3, :3].T
     theta = float(se3.log(se3.make_pose(R_diff, np.zeros(3)))[:3] @ r_g1[:, 1])

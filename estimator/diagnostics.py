@@ -13,7 +13,7 @@ degrees of freedom (with 3 grasps the offsets along the jaw axes have none: 3 of
 3 position unknowns). The per-grasp statistic used here is the leave-one-out innovation
 chi-square
 
-    T_k = r_k^T (I - H_kk)^+ r_k,    dof_k = rank(I - H_kk),
+    q_k = r_k^T (I - H_kk)^+ r_k,    dof_k = rank(I - H_kk),
 
 which equals the chi-square of grasp ``k``'s residual predicted by the fit to the other grasps,
 in its own (known) covariance: ``chi2(dof_k)`` under the model, whatever ``N``. It has no dof
@@ -122,9 +122,9 @@ class Diagnostics:
         if "_reliability" not in self.__dict__ and context is not None and self.rank == 6:
             from estimator.reliability import assess
 
-            T, obs, J0, prior = context
+            T_ref_object, obs, J0, prior = context
             object.__setattr__(self, "_reliability", assess(
-                T, obs, J0=J0, total_chi2=self.total_chi2, total_dof=self.total_dof,
+                T_ref_object, obs, J0=J0, total_chi2=self.total_chi2, total_dof=self.total_dof,
                 confidence=self.confidence, prior=prior, rejected=self.rejected))
         return self.__dict__.get("_reliability")
 
@@ -193,7 +193,7 @@ def _loo(r: np.ndarray, J: np.ndarray, A_prior: np.ndarray, active: np.ndarray) 
         keep &= active[:, None]
     # z_k = U_k^T r_k; components without redundancy (or inactive grasps) do not count.
     z = (U.transpose(0, 2, 1) @ r.reshape(n, 3, 1))[..., 0]
-    T = np.where(keep, z**2 / np.where(keep, lam, 1.0), 0.0).sum(axis=1)
+    stat = np.where(keep, z**2 / np.where(keep, lam, 1.0), 0.0).sum(axis=1)
     dof = keep.sum(axis=1)
     # np.clip's dispatch costs more than the rest of this line.
     red = np.minimum(np.maximum(np.diagonal(S, axis1=1, axis2=2), 0.0), 1.0)
@@ -201,8 +201,8 @@ def _loo(r: np.ndarray, J: np.ndarray, A_prior: np.ndarray, active: np.ndarray) 
         red[~active] = 0.0
     p = np.ones(n)
     testable = dof > 0
-    p[testable] = chi2_sf(dof[testable], T[testable])
-    return T, dof, p, red
+    p[testable] = chi2_sf(dof[testable], stat[testable])
+    return stat, dof, p, red
 
 
 def _snoop(

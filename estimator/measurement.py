@@ -1,8 +1,8 @@
 """The grasp-plane measurement model that every estimator shares.
 
 A flat-pad grasp pins three of the six coordinates of the jaw relative to the object: the two
-tilts of the jaw axis and the offset along it. With the jaw frame's column 2 (y) the opening
-axis, these are the components ``omega_x, omega_z, v_y`` of the body error
+tilts of the jaw axis and the offset along it. With the grasp frame's y axis (``T[:3, 1]``) the
+opening axis, these are the components ``omega_x, omega_z, v_y`` of the body error
 
     e = log(inv(T_ref_object @ T_object_grasp) @ T_ref_grasp),   e = [omega, v].
 

@@ -3,9 +3,9 @@
 Every gripper dimension the project uses comes from here: the planner's collision boxes, the
 pad footprint test, and the MuJoCo model that the simulation builds. All lengths in metres.
 
-Jaw (grasp) frame: origin at the centre between the pads, column 2 (y) the opening axis,
-column 3 (z) the approach direction (from the hand towards the object), x = y × z. The pads are
-the planes ``y = ±width/2``; the flange sits at ``z = -tcp_offset``.
+Grasp frame: origin at the centre between the pads, the y axis (``T[:3, 1]``) the opening axis,
+the z axis (``T[:3, 2]``) the approach direction (from the hand towards the object), x = y × z.
+The pads are the planes ``y = ±width/2``; the flange sits at ``z = -tcp_offset``.
 """
 
 from __future__ import annotations

@@ -7,7 +7,8 @@ authors' ``lshape.stl``): the long arm along y (``y`` in ``[-112.5, 12.5]`` mm),
 along z (``z`` in ``[0, 100]`` mm), 25 mm thick. Each is a grasp the planner accepts on that
 mesh (a test checks it), fixed here so the estimator and its demo need no mesh.
 
-Jaw frame: column 2 (y) the opening axis, column 3 (z) the approach direction, x = y × z.
+Grasp frame: the y axis (``T[:3, 1]``) the opening axis, the z axis (``T[:3, 2]``) the approach
+direction, x = y × z.
 """
 
 from __future__ import annotations

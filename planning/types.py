@@ -14,8 +14,8 @@ class Grasp:
     """One antipodal flat-pad grasp on an object.
 
     Attributes:
-        T_object_grasp: ``(4, 4) float``, jaw frame in the object frame, metres. Column 2 (y) is
-            the jaw opening axis, column 3 (z) the approach direction.
+        T_object_grasp: ``(4, 4) float``, grasp frame in the object frame, metres. Its y axis
+            (``T[:3, 1]``) is the jaw opening axis, its z axis (``T[:3, 2]``) the approach.
         width: Distance between the two contact faces along the jaw axis, m.
         contact_area: Area of the pad footprint that lies on the faces, m^2 (the smaller of the
             two pads), estimated on the planner's footprint grid.

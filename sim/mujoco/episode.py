@@ -187,13 +187,13 @@ class _Runner:
     def move(self, arm: str, q_to: np.ndarray) -> None:
         q0 = self.servo[arm].q_target.copy()
         q1 = np.asarray(q_to, dtype=float)
-        T = max(self.cfg.min_motion_time,
-                1.875 * float(np.max(np.abs(q1 - q0))) / self.cfg.joint_speed)
-        n = math.ceil(T / self.dt)
+        duration = max(self.cfg.min_motion_time,
+                       1.875 * float(np.max(np.abs(q1 - q0))) / self.cfg.joint_speed)
+        n = math.ceil(duration / self.dt)
         for i in range(1, n + 1):
             s = i / n
             # Quintic time scaling: zero velocity and acceleration at both ends; peak speed
-            # 1.875 * distance / T.
+            # 1.875 * distance / duration.
             self.servo[arm].q_target = q0 + (q1 - q0) * (10 * s**3 - 15 * s**4 + 6 * s**5)
             self.step()
             if i % 50 == 0:
