@@ -233,3 +233,16 @@ def test_robustness_rejects_a_malformed_level(capsys):
     with pytest.raises(SystemExit) as info:
         main(["robustness", "--levels", "5mm", "--episodes", "1"])
     assert info.value.code == 2 and "MM:DEG" in capsys.readouterr().err
+
+
+def test_closed_forms_prints_the_table_of_the_docs(capsys, tmp_path):
+    out_file = tmp_path / "closed_forms.md"
+    code, out, _ = _run(capsys, "closed-forms", "--trials", "3", "--out", str(out_file))
+    assert code == 0
+    assert out.startswith("| triplet | noise | method | median mm |")
+    assert out_file.read_text(encoding="utf-8") == out
+    # Noise-free, `exact` is exact: every noise-free exact row is at floating-point level.
+    exact_free = [line for line in out.splitlines() if "| none | exact |" in line]
+    assert exact_free and all(float(line.split("|")[5]) < 1e-9 for line in exact_free)
+    code, _, err = _run(capsys, "closed-forms", "--trials", "0")
+    assert code == 2 and "--trials must be at least 1, got 0" in err

@@ -20,6 +20,7 @@ from estimator import EstimatorError
 from planning import PlanningError
 from sim.cli import (
     calibrate_cmd,
+    closed_forms_cmd,
     compare_cmd,
     demo_cmd,
     estimate_cmd,
@@ -34,7 +35,7 @@ from sim.errors import SimError
 __all__ = ["build_parser", "main", "version"]
 
 SUBCOMMANDS = (demo_cmd, plan_cmd, simulate_cmd, estimate_cmd, calibrate_cmd, compare_cmd,
-               sweep_cmd, table1_cmd, robustness_cmd)
+               sweep_cmd, table1_cmd, robustness_cmd, closed_forms_cmd)
 
 
 class _SubcommandParser(argparse.ArgumentParser):

@@ -1,16 +1,14 @@
 """How far the closed forms are from the truth: the table in docs/closed_forms.md.
 
-``python -m sim.studies.closed_form_study [--trials 300] [--seed 0]`` prints a Markdown table of
-median and maximum position / rotation errors of ``paper`` (eq. 17 printed and corrected) and
-``exact`` on the square L, the diamond L and random non-parallel triplets, noise-free (the bias of
-each method alone) and with 0.2 mm / 0.1 deg measurement noise.
+``regrasp closed-forms [--trials 300] [--seed 0]`` (:mod:`sim.cli.closed_forms_cmd`) prints a
+Markdown table of median and maximum position / rotation errors of ``paper`` (eq. 17 printed and
+corrected) and ``exact`` on the square L, the diamond L and random non-parallel triplets, noise-free
+(the bias of each method alone) and with 0.2 mm / 0.1 deg measurement noise.
 """
 
 from __future__ import annotations
 
-import argparse
 import math
-import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -22,7 +20,7 @@ from estimator import se3
 from planning.paper_grasps import jaw_frame, paper_grasps
 from sim.kinematic import KinematicConfig, simulate_grasps
 
-__all__ = ["StudyRow", "main", "random_triplet", "run_study"]
+__all__ = ["StudyRow", "format_table", "random_triplet", "run_study"]
 
 VARIANTS: dict[str, dict] = {
     "paper (eq. 17 printed)": {"method": "paper"},
@@ -111,19 +109,3 @@ def format_table(rows: Sequence[StudyRow]) -> str:
             f"{r.median_deg:.3g} | {r.max_deg:.3g} |"
         )
     return "\n".join(lines)
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """Print the study's table (Markdown) to standard output."""
-    parser = argparse.ArgumentParser(prog="python -m sim.studies.closed_form_study",
-                                     description=__doc__)
-    parser.add_argument("--trials", type=int, default=300)
-    parser.add_argument("--seed", type=int, default=0)
-    args = parser.parse_args(argv)
-    rows = run_study(args.trials, np.random.default_rng(args.seed))
-    sys.stdout.write(format_table(rows) + "\n")
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
