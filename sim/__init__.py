@@ -13,6 +13,7 @@ from sim.errors import (
     SceneError,
     SimConfigError,
     SimError,
+    UnknownObjectError,
     VideoError,
 )
 from sim.kinematic import (
@@ -74,6 +75,7 @@ __all__ = [
     "SimError",
     "Sweep",
     "Table1",
+    "UnknownObjectError",
     "VideoError",
     "calibrate_arm_base",
     "calibration_episodes",

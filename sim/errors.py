@@ -7,12 +7,15 @@ an exception: it is the ``outcome`` of the :class:`sim.EpisodeResult`.
 
 from __future__ import annotations
 
+from planning.errors import UnknownObjectError as _PlanningUnknownObjectError
+
 __all__ = [
     "AdmittanceParameterError",
     "CalibrationFileError",
     "SceneError",
     "SimConfigError",
     "SimError",
+    "UnknownObjectError",
     "VideoError",
 ]
 
@@ -39,3 +42,11 @@ class VideoError(SimError, ValueError):
 
 class CalibrationFileError(SimError, ValueError):
     """A calibration file is malformed or does not fit the log; the message names the field."""
+
+
+class UnknownObjectError(SimConfigError, _PlanningUnknownObjectError):
+    """A part name the registry does not know, given to the simulation.
+
+    The same error as the planner's :class:`planning.UnknownObjectError` (it is one), and a
+    :class:`SimConfigError` like every bad episode input: either ``except`` clause catches it.
+    """

@@ -208,6 +208,9 @@ CASES = [
      lambda: MonteCarloConfig(noise_translation=0.0, noise_rotation=1e-3), SimError,
      "both be 0 .*or both positive"),
     ("unknown episode object", lambda: _episode("cube"), SimError, "cube"),
+    # One error for an unknown part, whichever package is asked: the planner's class.
+    ("unknown episode object is the planner's error too", lambda: _episode("cube"),
+     planning.UnknownObjectError, "'cube'.*l_bar, diamond_l"),
     ("unknown episode option", lambda: _episode("l_bar", grip=3.0), SimError, "grip"),
 ]
 

@@ -19,12 +19,13 @@ from estimator import se3
 from planning.antipodal import plan_grasps
 from planning.dual_arm import DualArmCell
 from planning.errors import PlanningError
+from planning.errors import UnknownObjectError as PlanningUnknownObjectError
 from planning.grouping import group_by_axis
 from planning.handover import plan_handover
 from planning.parts import Part, resolve_part
 from planning.plan import RegraspPlan
 from planning.triplets import rank_triplets
-from sim.errors import SimConfigError
+from sim.errors import SimConfigError, UnknownObjectError
 
 __all__ = ["motion_of", "part_of", "placement_error", "plan_episode", "unreachable_steps"]
 
@@ -33,6 +34,8 @@ def part_of(obj: str | trimesh.Trimesh | Part) -> Part:
     """The registry's part for ``obj``; a bad one is a :class:`SimConfigError`."""
     try:
         return resolve_part(obj)
+    except PlanningUnknownObjectError as exc:
+        raise UnknownObjectError(str(exc)) from exc
     except PlanningError as exc:
         raise SimConfigError(str(exc)) from exc
 

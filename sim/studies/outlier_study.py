@@ -34,6 +34,7 @@ import numpy as np
 import estimator
 from estimator import se3
 from planning.paper_grasps import jaw_frame, paper_grasps
+from sim.errors import SimConfigError
 
 __all__ = [
     "CONFIDENT_WRONG_CHI2",
@@ -61,7 +62,7 @@ def grasp_set(n: int) -> np.ndarray:
     The extra grasps have oblique jaw axes (cube diagonals), so every set spans 3-D well.
     """
     if not 3 <= n <= 3 + len(_EXTRA_AXES):
-        raise ValueError(f"n must be in [3, {3 + len(_EXTRA_AXES)}], got {n}")
+        raise SimConfigError(f"n must be in [3, {3 + len(_EXTRA_AXES)}], got {n}")
     extra = [jaw_frame(np.array(c), np.array(a), np.cross(a, (0.3, 0.5, 0.7)))
              for a, c in zip(_EXTRA_AXES[: n - 3], _EXTRA_CENTRES, strict=False)]
     return np.array([*paper_grasps("l_bar"), *extra])
