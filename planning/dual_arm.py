@@ -28,7 +28,7 @@ import coal
 import numpy as np
 import trimesh
 
-from estimator import se3
+from estimator import kernels, se3
 from planning.errors import ConfigError
 from planning.gripper import HandE
 from planning.robot_description import LINK_BODIES, UR3E, URParameters, link_capsules
@@ -183,15 +183,19 @@ class DualArmCell:
 
     def body_poses(self, arm: str, state: ArmState) -> np.ndarray:
         """``(10, 4, 4)`` world poses of the link bodies, then the left and right finger."""
-        frames = self.T_world_base[arm] @ dh_link_frames(state.q, self.params)
+        return self._body_poses(arm, np.asarray(state.q, dtype=float), state.width)
+
+    def _body_poses(self, arm: str, q: np.ndarray, width: float) -> np.ndarray:
+        """``(..., 10, 4, 4)`` body poses (as :meth:`body_poses`) for ``(..., 6)`` angles."""
+        frames = self.T_world_base[arm] @ dh_link_frames(q, self.params)
         T_hand_grasp = self.gripper.T_flange_grasp
         fingers = []
         for name, sign in (("finger_left", -1.0), ("finger_right", 1.0)):
             T = T_hand_grasp @ self._finger_T[name]
             T = T.copy()
-            T[1, 3] += sign * 0.5 * state.width
-            fingers.append(frames[_HAND] @ T)
-        return np.concatenate([frames, np.stack(fingers)], axis=0)
+            T[1, 3] += sign * 0.5 * width
+            fingers.append(frames[..., _HAND, :, :] @ T)
+        return np.concatenate([frames, np.stack(fingers, axis=-3)], axis=-3)
 
     def _arm_geoms(self, arm: str, state: ArmState) -> tuple[np.ndarray, np.ndarray]:
         # A search queries the same few configurations against many others: memoise them.
@@ -298,6 +302,168 @@ class DualArmCell:
                 if object_collider.contains(p_object).any():
                     return f"object:{arm}"
         return None
+
+    def path_collision(
+        self,
+        arm: str,
+        qs: np.ndarray,
+        width: float,
+        other: tuple[str, ArmState],
+        *,
+        T_world_objects: np.ndarray | None = None,
+        object_collider: ObjectCollider | None = None,
+        holder: str | None = None,
+        object_on_table: bool = False,
+    ) -> tuple[int, str] | None:
+        """The first colliding sample of one arm's path, in the order given, and its label.
+
+        At each sample ``k`` the same checks, in the same order and with the same label, as
+        :meth:`collision` of ``{arm: ArmState(qs[k], width), other[0]: other[1]}`` with the
+        object at ``T_world_objects[k]``. What numpy can do for all samples at once is done
+        once (forward kinematics, geometry poses, the bounding-sphere tests, the object's
+        inside test), so that only the near pairs of a sample reach coal: a motion check costs
+        a fraction of one :meth:`collision` call per sample.
+
+        Args:
+            arm: The moving arm.
+            qs: ``(K, 6)`` its joint angles at the samples, in the order to check them, rad.
+            width: Its finger opening, m.
+            other: The standing arm's name and state.
+            T_world_objects: ``(K, 4, 4)`` or ``(4, 4)`` object pose(s), m; ``None``: no object.
+            object_collider: The object's collision model (required with an object).
+            holder: The arm whose fingers hold the object (their contact is allowed), or None.
+            object_on_table: The object rests on the table (object–table contact allowed).
+
+        Returns:
+            ``(k, label)`` of the first colliding sample in ``qs`` order, or ``None``.
+        """
+        qs = np.asarray(qs, dtype=float)
+        K = len(qs)
+        geoms, radii = self._geoms, self._geom_radius
+        table, T_table = self._table
+        si, sj = self._self_pairs
+        Ta = self._body_poses(arm, qs, width)[:, self._geom_body] @ self._geom_T  # (K, G, 4, 4)
+        pa = Ta[..., :3, 3]
+        self_near = (np.sum((pa[:, si] - pa[:, sj]) ** 2, axis=-1)
+                     <= (radii[si] + radii[sj]) ** 2)
+        low = (pa[..., 2] - radii <= self.table_top_z) & self._table_checked
+        other_arm, other_state = other
+        Tb, _ = self._arm_geoms(other_arm, other_state)
+        pb = Tb[:, :3, 3]
+        arms_near = (np.sum((pa[:, :, None] - pb[None, None]) ** 2, axis=-1)
+                     <= (radii[:, None] + radii[None, :]) ** 2)
+        objects = None
+        if T_world_objects is not None:
+            if object_collider is None:
+                raise ConfigError("object_collider is required with T_world_objects")
+            objects = self._path_object_tests(
+                np.broadcast_to(np.asarray(T_world_objects, dtype=float), (K, 4, 4)),
+                object_collider, ((arm, pa), (other_arm, np.broadcast_to(pb, pa.shape))),
+                holder, object_on_table)
+        req, res = coal.CollisionRequest(), coal.CollisionResult()
+
+        def hit(g1: coal.CollisionGeometry, T1: coal.Transform3s,
+                g2: coal.CollisionGeometry, T2: coal.Transform3s) -> bool:
+            res.clear()
+            return coal.collide(g1, T1, g2, T2, req, res) > 0
+
+        tf_b: dict[int, coal.Transform3s] = {}
+
+        def tf_other(i: int) -> coal.Transform3s:
+            if i not in tf_b:
+                tf_b[i] = _transform(Tb[i])
+            return tf_b[i]
+
+        # Candidate indices per sample, found for all samples at once.
+        self_pairs, low_geoms = _per_sample(self_near), _per_sample(low)
+        arm_pairs = _per_sample(arms_near.reshape(K, -1))
+        n_other = len(pb)
+        if objects is not None:
+            near_geoms = (_per_sample(objects.near[0]), _per_sample(objects.near[1]))
+        # The standing arm's own checks do not change along the path: run them once, when the
+        # first sample gets that far (as collision() would at that sample).
+        other_checked, other_static = False, None
+        for k in range(K):
+            tf_a: dict[int, coal.Transform3s] = {}
+
+            def tf_moving(i: int, k: int = k, tf_a: dict = tf_a) -> coal.Transform3s:
+                if i not in tf_a:
+                    tf_a[i] = _transform(Ta[k, i])
+                return tf_a[i]
+
+            for pair in self_pairs[k]:
+                i, j = si[pair], sj[pair]
+                if hit(geoms[i].shape, tf_moving(i), geoms[j].shape, tf_moving(j)):
+                    return k, f"self:{arm}"
+            for i in low_geoms[k]:
+                if hit(geoms[i].shape, tf_moving(i), table, T_table):
+                    return k, f"table:{arm}"
+            if not other_checked:
+                other_checked, other_static = True, self.collision({other_arm: other_state})
+            if other_static is not None:
+                return k, other_static
+            for ij in arm_pairs[k]:
+                i, j = divmod(ij, n_other)
+                if hit(geoms[i].shape, tf_moving(i), geoms[j].shape, tf_other(j)):
+                    return k, "arms"
+            if objects is None:
+                continue
+            T_obj = _transform(objects.T[k])
+            if objects.low[k] and hit(object_collider.bvh, T_obj, table, T_table):
+                return k, "object:table"
+            for a, near, inside, tf in ((arm, near_geoms[0][k], objects.inside[0][k], tf_moving),
+                                        (other_arm, near_geoms[1][k], objects.inside[1][k],
+                                         tf_other)):
+                for i in near:
+                    if hit(geoms[i].shape, tf(i), object_collider.bvh, T_obj):
+                        return k, f"object:{a}"
+                if inside:
+                    return k, f"object:{a}"
+        return None
+
+    def _path_object_tests(
+        self, T_objs: np.ndarray, collider: ObjectCollider,
+        arms: tuple[tuple[str, np.ndarray], ...], holder: str | None, on_table: bool,
+    ) -> _PathObjectTests:
+        """The object's per-sample sphere tests and inside test, for :meth:`path_collision`."""
+        center = np.einsum("kij,j->ki", T_objs[:, :3, :3], collider.center) + T_objs[:, :3, 3]
+        radii = self._geom_radius
+        fingers = np.isin(self._geom_body, (_FINGER_LEFT, _FINGER_RIGHT))
+        T_obj_world = kernels.inverse(T_objs)
+        near, inside = [], []
+        for a, p in arms:
+            d2 = np.sum((p - center[:, None]) ** 2, axis=-1)
+            n = (d2 <= (radii + collider.radius) ** 2) & ~(fingers & (a == holder))
+            near.append(n)
+            # Hand and finger box centres, near the object, inside it: a buried gripper.
+            cand = n & (self._geom_body >= _HAND)
+            ks, gs = np.nonzero(cand)
+            hits = np.zeros(cand.shape, dtype=bool)
+            if len(ks):
+                pts = (np.einsum("kij,kj->ki", T_obj_world[ks, :3, :3], p[ks, gs])
+                       + T_obj_world[ks, :3, 3])
+                hits[ks, gs] = collider.contains(pts)
+            inside.append(hits.any(axis=1))
+        low = (center[:, 2] - collider.radius <= self.table_top_z) & (not on_table)
+        return _PathObjectTests(T_objs, low, tuple(near), tuple(inside))
+
+
+def _per_sample(mask: np.ndarray) -> list[list[int]]:
+    """``(K, M) bool`` to, per row, its true column indices in increasing order."""
+    ks, idx = np.nonzero(mask)
+    bounds = np.searchsorted(ks, np.arange(len(mask) + 1))
+    idx = idx.tolist()
+    return [idx[bounds[k]:bounds[k + 1]] for k in range(len(mask))]
+
+
+@dataclass(frozen=True)
+class _PathObjectTests:
+    """Per sample of a path: object poses, near-table flags, near geometries, inside flags."""
+
+    T: np.ndarray
+    low: np.ndarray
+    near: tuple[np.ndarray, ...]
+    inside: tuple[np.ndarray, ...]
 
 
 @dataclass(frozen=True, eq=False)

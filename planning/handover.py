@@ -96,26 +96,19 @@ def check_motion(
         :meth:`DualArmCell.collision` at the first colliding sample in that order.
     """
     n = max(1, int(np.ceil(np.max(np.abs(motion.q_to - motion.q_from)) / max_joint_step)))
-    T_world_grasp0 = None
+    s = (_coarse_to_fine(n) / n)[:, None]
+    qs = (1.0 - s) * motion.q_from + s * motion.q_to
+    T_obj = motion.T_world_object
     if motion.carrying is not None:
-        T_world_grasp0 = motion.T_world_object @ motion.carrying.T_object_grasp
-        T_grasp_object = se3.inverse(motion.carrying.T_object_grasp)
-    other = ArmState(motion.q_other, motion.width_other)
-    for s in _coarse_to_fine(n) / n:
-        q = (1.0 - s) * motion.q_from + s * motion.q_to
-        T_obj = motion.T_world_object
-        if T_world_grasp0 is not None:
-            T_obj = cell.fk_tcp(motion.arm, q) @ T_grasp_object
-        holder = motion.arm if motion.carrying is not None else (
-            motion.other if motion.other_holds is not None else None)
-        label = cell.collision(
-            {motion.arm: ArmState(q, motion.width), motion.other: other},
-            T_world_object=T_obj, object_collider=collider, holder=holder,
-            object_on_table=motion.on_table,
-        )
-        if label is not None:
-            return label
-    return None
+        T_obj = cell.fk_tcp(motion.arm, qs) @ se3.inverse(motion.carrying.T_object_grasp)
+    holder = motion.arm if motion.carrying is not None else (
+        motion.other if motion.other_holds is not None else None)
+    hit = cell.path_collision(
+        motion.arm, qs, motion.width, (motion.other, ArmState(motion.q_other, motion.width_other)),
+        T_world_objects=T_obj, object_collider=collider, holder=holder,
+        object_on_table=motion.on_table,
+    )
+    return None if hit is None else hit[1]
 
 
 def _coarse_to_fine(n: int) -> np.ndarray:
@@ -324,6 +317,15 @@ class _Search:
             return False
         return True
 
+    def motions_ok(self, motions: Sequence[Motion]) -> bool:
+        """Every motion collision free; the shortest checked first.
+
+        A plan needs all of them, so the order changes only the cost: a short grasp or release
+        motion that collides is found before the long approach from home is sampled.
+        """
+        lengths = [float(np.max(np.abs(m.q_to - m.q_from))) for m in motions]
+        return all(self.motion_ok(motions[i]) for i in np.argsort(lengths, kind="stable"))
+
     def state_ok(self, states: dict[str, ArmState]) -> bool:
         # Each arm passed its self, table and object checks at this object pose in nodes(),
         # so only the arms against each other remain.
@@ -369,7 +371,7 @@ class _Search:
                 Motion("a: lift", A, n1.q_grasp, q_lift, g1.width, g1, B, self.home[B],
                        self.home_width, None, self.T_table, True),
             ]
-            if not all(self.motion_ok(m) for m in motions1):
+            if not self.motions_ok(motions1):
                 continue
             step1 = GraspStep(A, g1, 0, self.T_table, w1, n1.q_back, n1.q_grasp, q_lift)
             found = self._handover_2(grasps, step1, motions1)
@@ -407,7 +409,7 @@ class _Search:
                             Motion("a: release 2", A, q_hold, q_rel, self.width_open(g1), None,
                                    B, n2.q_grasp, g2.width, g2, T2),
                         ]
-                        if not all(self.motion_ok(m) for m in m2):
+                        if not self.motions_ok(m2):
                             continue
                         step2 = GraspStep(B, g2, 1, T2, w2, n2.q_back, n2.q_grasp, n2.q_grasp,
                                           A, q_hold, q_rel)
@@ -460,7 +462,7 @@ class _Search:
                             Motion("b: release 3", B, q_hold, q_rel, self.width_open(g2), None,
                                    A, q_g3, g3.width, g3, T3),
                         ]
-                        if not all(self.motion_ok(m) for m in m3):
+                        if not self.motions_ok(m3):
                             continue
                         step3 = GraspStep(A, g3, 2, T3, w3, q_app, q_g3, q_g3, B, q_hold, q_rel)
                         prefix = [carry] if h3 != h2 else []

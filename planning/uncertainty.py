@@ -209,9 +209,19 @@ class RobustChecker:
         cells = (np.arange(grid) + 0.5) / grid * 2.0 - 1.0
         a, b = np.meshgrid(cells * 0.5 * gripper.pad_width, cells * 0.5 * gripper.pad_height)
         self.cells = np.column_stack([a.ravel(), b.ravel()])
+        self._boxes: dict[tuple[float, float], list[tuple[coal.Box, np.ndarray, float]]] = {}
 
     def boxes(self, width: float, sweep: float) -> list[tuple[coal.Box, np.ndarray, float]]:
-        """Gripper boxes in the jaw frame; the fingers swept back by ``sweep`` along ``-z``."""
+        """Gripper boxes in the jaw frame; the fingers swept back by ``sweep`` along ``-z``.
+
+        Memoised: a search asks for the same few widths thousands of times.
+        """
+        key = (float(width), float(sweep))
+        if key not in self._boxes:
+            self._boxes[key] = self._make_boxes(*key)
+        return self._boxes[key]
+
+    def _make_boxes(self, width: float, sweep: float) -> list[tuple[coal.Box, np.ndarray, float]]:
         out = []
         for box in self.gripper.boxes(width):
             half = np.array(box.half_extents, dtype=float)

@@ -174,7 +174,7 @@ def test_clearance_keeps_the_grippers_away_from_the_object():
 
 @pytest.mark.parametrize("n", [1, 2, 3, 5, 7, 16, 33, 100])
 def test_motion_samples_are_visited_coarse_to_fine_each_once(n):
-    from planning.handover import _coarse_to_fine
+    from planning.handover import _coarse_to_fine  # the order the oracle must follow
 
     order = _coarse_to_fine(n)
     assert sorted(order.tolist()) == list(range(n + 1))
@@ -194,3 +194,51 @@ def test_a_subtree_budget_moves_the_search_on_instead_of_failing(setup):
         assert exc.counts["subtree"] > 0 and "all 1 triplets tried" in str(exc)
     else:
         _verify(plan, mesh, cell)
+
+
+def _per_sample_motion_check(cell, collider, motion, max_joint_step):
+    """The definition check_motion implements: DualArmCell.collision at every sample."""
+    from estimator import se3
+    from planning.handover import _coarse_to_fine  # the order the oracle must follow
+
+    n = max(1, int(np.ceil(np.max(np.abs(motion.q_to - motion.q_from)) / max_joint_step)))
+    holder = motion.arm if motion.carrying is not None else (
+        motion.other if motion.other_holds is not None else None)
+    for s in _coarse_to_fine(n) / n:
+        q = (1.0 - s) * motion.q_from + s * motion.q_to
+        T_obj = motion.T_world_object
+        if motion.carrying is not None:
+            T_obj = cell.fk_tcp(motion.arm, q) @ se3.inverse(motion.carrying.T_object_grasp)
+        label = cell.collision(
+            {motion.arm: ArmState(q, motion.width),
+             motion.other: ArmState(motion.q_other, motion.width_other)},
+            T_world_object=T_obj, object_collider=collider, holder=holder,
+            object_on_table=motion.on_table)
+        if label is not None:
+            return label
+    return None
+
+
+def test_batched_motion_check_equals_the_check_at_every_sample():
+    from planning.plan import Motion
+
+    cell, mesh = DualArmCell(), l_bar()
+    collider = ObjectCollider.from_mesh(mesh)
+    grasps = plan_grasps(mesh, HandE(), np.random.default_rng(0))
+    rng = np.random.default_rng(7)
+    T_obj = yaw_pose(*cell.handover_center, 0.3)
+    labels = []
+    for k in range(60):
+        arm, other = ("a", "b") if k % 2 else ("b", "a")
+        q0 = cell.q_home[arm] + rng.normal(scale=0.6, size=6)
+        q1 = cell.q_home[arm] + rng.normal(scale=0.6, size=6)
+        carrying = grasps[k % len(grasps)] if k % 3 == 0 else None
+        other_holds = grasps[(k + 1) % len(grasps)] if k % 3 == 1 else None
+        motion = Motion("m", arm, q0, q1, 0.04, carrying, other,
+                        cell.q_home[other] + rng.normal(scale=0.4, size=6), 0.03, other_holds,
+                        T_obj, on_table=k % 5 == 0)
+        expected = _per_sample_motion_check(cell, collider, motion, 0.05)
+        assert check_motion(cell, collider, motion, max_joint_step=0.05) == expected
+        labels.append(expected)
+    # The cases cover free motions and several kinds of collision.
+    assert None in labels and len(set(labels)) >= 4, labels
