@@ -1,7 +1,8 @@
 """The calibration file: one arm's base-pose bias, versioned JSON, and applying it to a log.
 
 ``regrasp calibrate LOG...`` writes it, ``regrasp estimate LOG --calibration FILE`` reads it.
-The format (``docs/calibration_format.md``, JSON Schema ``docs/calibration.schema.json``)::
+The format (``docs/calibration_format.md``; JSON Schema ``sim/calibration.schema.json``, shipped in
+the package and checked with :mod:`jsonschema` on every read)::
 
     {"format": "bimanual-regrasp-calibration", "version": 1,
      "units": {"length": "m", "angle": "rad"},
@@ -20,6 +21,8 @@ grasps chained again through them).
 from __future__ import annotations
 
 import dataclasses
+import functools
+import importlib.resources
 import json
 import os
 from collections.abc import Mapping
@@ -36,6 +39,7 @@ __all__ = [
     "CALIBRATION_VERSION",
     "Calibration",
     "calibrate_log",
+    "calibration_schema",
     "corrected_bases",
     "dumps_calibration",
     "load_calibration",
@@ -97,6 +101,40 @@ def dumps_calibration(result: CalibrationResult, *, trials: int,
     return json.dumps(doc, indent=1)
 
 
+@functools.cache
+def calibration_schema() -> dict[str, Any]:
+    """The JSON Schema (draft 2020-12) of the calibration file, as a dict."""
+    text = importlib.resources.files("sim").joinpath("calibration.schema.json").read_text(
+        encoding="utf-8")
+    return json.loads(text)
+
+
+@functools.cache
+def _validator() -> Any:
+    import jsonschema
+
+    schema = calibration_schema()
+    jsonschema.Draft202012Validator.check_schema(schema)
+    return jsonschema.Draft202012Validator(schema)
+
+
+def _check_schema(doc: dict) -> None:
+    """Every violation of the schema, each with its field path, in one error."""
+    problems = []
+    for err in sorted(_validator().iter_errors(doc), key=lambda e: list(map(str, e.path))):
+        where = "".join(f"[{k}]" if isinstance(k, int) else f".{k}" for k in err.absolute_path)
+        where = where.lstrip(".") or "file"
+        if err.validator == "additionalProperties":
+            known = ", ".join(sorted(err.schema.get("properties", {})))
+            extra = sorted(set(err.instance) - set(err.schema.get("properties", {})))
+            problems.append(f"{where}: unknown field(s) {', '.join(map(repr, extra))} "
+                            f"(known: {known})")
+        else:
+            problems.append(f"field {where!r}: {err.message}")
+    if problems:
+        raise CalibrationFileError("; ".join(problems))
+
+
 def loads_calibration(text: str) -> Calibration:
     """Parse a calibration file's text.
 
@@ -116,22 +154,15 @@ def loads_calibration(text: str) -> Calibration:
     if doc.get("version") != CALIBRATION_VERSION:
         raise CalibrationFileError(f"unsupported version {doc.get('version')!r}; this library "
                                    f"reads version {CALIBRATION_VERSION}")
-    arm = doc.get("arm")
-    if not isinstance(arm, str) or not arm:
-        raise CalibrationFileError(f"field 'arm' must be a non-empty string, got {arm!r}")
+    _check_schema(doc)
+    # What a schema cannot say: finite numbers, a rigid transform.
     try:
         T = se3.validate_pose(_matrix(doc, "T_bias", (4, 4)), "T_bias")
     except estimator.InvalidPoseError as exc:
         raise CalibrationFileError(f"field 'T_bias': {exc}") from exc
     C = _matrix(doc, "covariance", (6, 6))
-    unobservable = doc.get("unobservable", [])
-    if not isinstance(unobservable, list) or not all(isinstance(u, str) for u in unobservable):
-        raise CalibrationFileError(f"field 'unobservable' must be a list of strings, got "
-                                   f"{unobservable!r}")
-    meta = doc.get("metadata", {})
-    if not isinstance(meta, dict):
-        raise CalibrationFileError(f"field 'metadata' must be an object, got {meta!r}")
-    return Calibration(arm, T, C, tuple(unobservable), meta)
+    return Calibration(doc["arm"], T, C, tuple(doc.get("unobservable", [])),
+                       doc.get("metadata", {}))
 
 
 def load_calibration(path: str | os.PathLike[str]) -> Calibration:

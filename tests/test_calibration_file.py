@@ -79,7 +79,15 @@ def test_calibration_file_round_trips_and_rejects_bad_files():
     doc = json.loads(dumps_calibration(res, trials=6))
     for change, match in (({"version": 2}, "version"), ({"format": "x"}, "format"),
                           ({"arm": 3}, "arm"), ({"T_bias": [[1, 0], [0, 1]]}, "T_bias"),
-                          ({"T_bias": (2 * np.eye(4)).tolist()}, "T_bias")):
+                          ({"T_bias": (2 * np.eye(4)).tolist()}, "T_bias"),
+                          # Validated against the shipped JSON Schema: typos, types, values.
+                          ({"covarience": doc["covariance"]}, r"unknown field\(s\) 'covarience'"),
+                          ({"units": {"length": "mm", "angle": "rad"}}, r"units.length.*'m'"),
+                          ({"T_bias": [[True, 0, 0, 0], *np.eye(4)[1:].tolist()]},
+                           r"T_bias\[0\]\[0\].*not of type 'number'"),
+                          ({"trials": 0}, r"trials.*minimum of 1"),
+                          ({"unobservable": "x"}, r"unobservable.*not of type 'array'"),
+                          ({"covariance": [[float("nan")] * 6] * 6}, "finite")):
         with pytest.raises(CalibrationFileError, match=match):
             loads_calibration(json.dumps({**doc, **change}))
     with pytest.raises(CalibrationFileError, match="JSON"):
@@ -135,10 +143,9 @@ def test_calibration_of_a_reference_frame_log_is_a_named_error(tmp_path, capsys)
 
 
 def test_the_schema_names_what_the_writer_writes():
-    import pathlib
+    from sim.calibration_file import calibration_schema
 
-    schema = json.loads((pathlib.Path(__file__).parents[1] / "docs"
-                         / "calibration.schema.json").read_text())
+    schema = calibration_schema()
     trials = [_trial(600 + i) for i in range(3)]
     res = estimator.calibrate_handover_bias([t.measured for t in trials], trials[0].T_world_base,
                                             arm="b", on_unobservable="flag")
