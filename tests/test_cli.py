@@ -160,6 +160,17 @@ def test_simulate_then_estimate_gives_the_api_estimate(capsys, tmp_path):
     # The same log through the Python API.
     api = estimator.estimate(estimator.load_log(log).observations, method="gtsam")
     np.testing.assert_array_equal(api.T_ref_object, from_log["gtsam"]["T_ref_object"])
+    # The per-arm log carries the raw readings: the raw-reading graph from it has the episode's
+    # error, against the truth written in the log's own frame (the world at grasp 1).
+    raw = tmp_path / "log_arm_base.json"
+    raw_log = estimator.load_log(raw)
+    assert raw_log.measured is not None and raw_log.outcome == "SUCCESS"
+    code, out, _ = _run(capsys, "estimate", str(raw), "--method", "handover_graph", "--json")
+    assert code == 0
+    graph = json.loads(out)["estimates"][0]
+    episode = next(e for e in sim["estimates"] if e["method"] == "handover_graph")
+    for key in ("position_m", "rotation_rad"):
+        assert abs(graph["error"][key] - episode["error"][key]) < 1e-9, key
 
 
 def test_table1_prints_the_papers_layout(capsys, tmp_path):

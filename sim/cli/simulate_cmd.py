@@ -33,7 +33,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "(grasp 1 by position control, grasps 2 and 3 under admittance), record the jaw poses "
         "from the joint encoders, and estimate the object pose with every method. Writes "
         "log.json (the measured jaw poses and MuJoCo's truth, readable by 'regrasp estimate'), "
-        "wrench.png, and with --video an MP4 or GIF.",
+        "log_arm_base.json (the raw readings in each arm's base frame, as a real cell logs "
+        "them: for 'regrasp calibrate' and 'estimate --method handover_graph'), wrench.png, and "
+        "with --video an MP4 or GIF.",
     )
     add_part_arguments(p)
     p.add_argument("--seed", type=int, default=0,
@@ -58,7 +60,9 @@ def run(args: argparse.Namespace, out: IO[str]) -> int:
     if args.video:
         # Read by mujoco at import: EGL renders headless.
         os.environ.setdefault("MUJOCO_GL", "egl")
-    from sim.mujoco.episode import Outcome, plan_episode, run_episode
+    from sim.mujoco.arm_base_log import dump_arm_base_log
+    from sim.mujoco.episode import EpisodeConfig, Outcome, plan_episode, run_episode
+    from sim.mujoco.handover_estimates import arm_base_truth, measured_grasps
     from sim.mujoco.render import (
         FrameRecorder,
         check_video_path,
@@ -107,6 +111,22 @@ def run(args: argparse.Namespace, out: IO[str]) -> int:
                                      "seed": args.seed},
                            outcome=result.outcome.name)
         files.insert(0, log)
+    if result.grasps and result.plan is not None:
+        # What a real cell logs: each reading in its arm's base frame, for `regrasp calibrate`
+        # and the raw-reading graph (`estimate --method handover_graph`).
+        defaults = EpisodeConfig()
+        graph = result.estimates.get("handover_graph")
+        raw = directory / "log_arm_base.json"
+        dump_arm_base_log(
+            raw, measured_grasps(result.grasps, result.plan, cell,
+                                 sigma_translation=defaults.sigma_translation,
+                                 sigma_rotation=defaults.sigma_rotation),
+            cell.T_world_base,
+            reading_sigmas=None if graph is None else tuple(graph.info["reading_sigmas"]),
+            T_ref_object_true=arm_base_truth(result.grasps),
+            metadata={"source": "regrasp simulate", "object": part_name(args), "seed": args.seed},
+            outcome=result.outcome.name)
+        files.insert(1 if result.observations else 0, raw)
     if args.json:
         doc = {
             "outcome": result.outcome.name, "message": result.message,

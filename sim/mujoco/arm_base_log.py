@@ -2,8 +2,9 @@
 
 ``estimator.dumps_log`` writes the reference-frame layout; a base calibration needs the raw
 readings in each arm's base frame (``docs/log_format.md``, layout ``"arm_base"``), which
-:func:`dumps_arm_base_log` writes for any :class:`estimator.MeasuredGrasp` sequence and
-:func:`episode_arm_base_log` for a MuJoCo episode. ``estimator.load_log`` reads them back
+:func:`dumps_arm_base_log` writes for any :class:`estimator.MeasuredGrasp` sequence (``regrasp
+simulate`` writes one per episode, ``log_arm_base.json``, from
+:func:`sim.mujoco.handover_estimates.measured_grasps`). ``estimator.load_log`` reads them back
 exactly (floats at ``repr`` precision).
 """
 
@@ -29,7 +30,8 @@ def _pose(T: np.ndarray) -> list[list[float]]:
 def dumps_arm_base_log(grasps: Sequence[MeasuredGrasp], T_world_base: Mapping[str, np.ndarray],
                        *, reading_sigmas: tuple[float, float] | None = None,
                        T_ref_object_true: np.ndarray | None = None,
-                       metadata: Mapping[str, Any] | None = None) -> str:
+                       metadata: Mapping[str, Any] | None = None,
+                       outcome: str | None = None) -> str:
     """A version-1 ``"arm_base"`` log.
 
     Args:
@@ -38,6 +40,7 @@ def dumps_arm_base_log(grasps: Sequence[MeasuredGrasp], T_world_base: Mapping[st
         reading_sigmas: ``(translation m, rotation rad)`` std of each reading component.
         T_ref_object_true: ``(4, 4)`` truth in the log's reference frame (the world at grasp 1).
         metadata: Free-form.
+        outcome: How the episode ended (``"SUCCESS"``, ``"SLIPPED"``, ...), or ``None``.
     """
     out = []
     for g in grasps:
@@ -62,6 +65,8 @@ def dumps_arm_base_log(grasps: Sequence[MeasuredGrasp], T_world_base: Mapping[st
         root["truth"] = {"T_ref_object": _pose(T_ref_object_true)}
     if metadata:
         root["metadata"] = dict(metadata)
+    if outcome is not None:
+        root["outcome"] = str(outcome)
     return json.dumps(root, indent=1)
 
 

@@ -44,6 +44,7 @@ from sim.mujoco.error_model import ErrorModel, reading_covariance
 
 __all__ = [
     "apply_calibration",
+    "arm_base_truth",
     "declare_observation_sigmas",
     "handover_estimate",
     "measured_grasps",
@@ -99,6 +100,27 @@ def measured_grasps(records: Sequence[GraspRecord], plan: RegraspPlan, cell: Dua
             T_base_grasp_commanded=base_inv[r.arm] @ r.T_world_grasp_commanded,
             sigma_translation=sigma_translation, sigma_rotation=sigma_rotation))
     return out
+
+
+def arm_base_truth(records: Sequence[GraspRecord]) -> np.ndarray | None:
+    """MuJoCo's object pose in the frame an ``"arm_base"`` estimate is in, or ``None``.
+
+    :func:`estimator.estimate_handover` reports ``W_0``, the object in the world at grasp 1 as
+    hand ``a`` holds it when grasp 2 closes (the static-frame methods' ``J1(t2)``, moved to
+    where that hand was at grasp 1): ``T_world_a(t1) @ inv(T_world_a(t2)) @ T_world_object(t2)``,
+    all of MuJoCo's truth. ``None`` before grasp 2 completed.
+
+    Args:
+        records: The episode's grasp records.
+
+    Returns:
+        ``(4, 4)`` world (at grasp 1) object pose, m.
+    """
+    if len(records) < 2 or records[1].T_world_holder_true is None:
+        return None
+    g1, g2 = records[0], records[1]
+    return (g1.T_world_grasp_true @ se3.inverse(g2.T_world_holder_true)
+            @ g2.T_world_object_true)
 
 
 def reading_covariances(grasps: Sequence[MeasuredGrasp], cell: DualArmCell,
