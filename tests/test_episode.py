@@ -9,6 +9,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 import estimator
+from estimator import se3
 from planning.dual_arm import DualArmCell
 from planning.objects import l_bar
 from sim.mujoco.episode import Outcome, plan_episode, run_episode
@@ -29,7 +30,7 @@ def admittance_run(plan):
 
 
 def _error(T_true, T_est):
-    E = np.linalg.inv(T_true) @ T_est
+    E = se3.inverse(T_true) @ T_est
     return float(np.linalg.norm(E[:3, 3])), float(Rotation.from_matrix(E[:3, :3]).magnitude())
 
 
@@ -53,7 +54,7 @@ def test_observations_are_chained_in_the_first_jaw_frame(admittance_run):
     obs = r.observations
     np.testing.assert_allclose(obs[0].T_ref_grasp, np.eye(4))
     g1, g2 = r.grasps[0], r.grasps[1]
-    expected = np.linalg.inv(g2.T_world_holder) @ g2.T_world_grasp
+    expected = se3.inverse(g2.T_world_holder) @ g2.T_world_grasp
     np.testing.assert_allclose(obs[1].T_ref_grasp, expected, atol=1e-12)
     # The truth is consistent with the pinned grasp-1 relation: jaw 1 holds the object.
     e = estimator.grasp_error(r.T_ref_object_true, obs[0])

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 import trimesh
 
+from estimator import se3
 from planning import HandE, group_by_axis, l_bar, plan_grasps, rank_triplets
 from planning.dual_arm import ArmState, DualArmCell, ObjectCollider, yaw_pose
 from planning.errors import ConfigError, NoHandoverPlanError, PlanningError
@@ -61,7 +62,7 @@ def _verify(plan, mesh, cell):
             theirs = _hand_boxes(cell, s.holder, s.q_holder, steps[k - 1].grasp.width, 0.0)
             assert not any(_collide(a, b) for a in mine for b in theirs)
     np.testing.assert_allclose(steps[0].T_world_object, plan.T_world_object_table)
-    lifted = cell.fk_tcp("a", steps[0].q_retreat) @ np.linalg.inv(steps[0].grasp.T_object_grasp)
+    lifted = cell.fk_tcp("a", steps[0].q_retreat) @ se3.inverse(steps[0].grasp.T_object_grasp)
     assert lifted[2, 3] - plan.T_world_object_table[2, 3] == pytest.approx(0.10, abs=1e-9)
     # Motions chain: each arm starts where it last stopped; every sample is collision free.
     last = {arm: q.copy() for arm, q in plan.q_home.items()}
@@ -198,7 +199,6 @@ def test_a_subtree_budget_moves_the_search_on_instead_of_failing(setup):
 
 def _per_sample_motion_check(cell, collider, motion, max_joint_step):
     """The definition check_motion implements: DualArmCell.collision at every sample."""
-    from estimator import se3
     from planning.handover import _coarse_to_fine  # the order the oracle must follow
 
     n = max(1, int(np.ceil(np.max(np.abs(motion.q_to - motion.q_from)) / max_joint_step)))

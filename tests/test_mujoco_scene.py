@@ -6,6 +6,7 @@ import pytest
 import trimesh
 from scipy.spatial.transform import Rotation
 
+from estimator import se3
 from planning.dual_arm import DualArmCell
 from planning.objects import diamond_l, l_bar
 from planning.paper_grasps import paper_grasps
@@ -156,8 +157,8 @@ def _hold_creep(obj, settings, seconds=1.0, grip=40.0):
         data.ctrl[ix.finger_ctrl] = -grip
         mujoco.mj_step(model, data)
         if i in (n_close - 1, n_close + n_hold - 1):
-            rel.append(np.linalg.inv(body_pose(data, ix.hand_body)) @ body_pose(data, body))
-    E = np.linalg.inv(rel[0]) @ rel[1]
+            rel.append(se3.inverse(body_pose(data, ix.hand_body)) @ body_pose(data, body))
+    E = se3.inverse(rel[0]) @ rel[1]
     return np.linalg.norm(E[:3, 3]) * 1e3, np.degrees(Rotation.from_matrix(E[:3, :3]).magnitude())
 
 
