@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from estimator import se3
 from planning.dual_arm import DualArmCell
 from sim.cli import main
 from sim.errors import SimConfigError
@@ -24,7 +25,7 @@ def table():
 
 
 def _split(T_a, T_b):
-    D = np.linalg.inv(T_a) @ T_b
+    D = se3.inverse(T_a) @ T_b
     return D[:3, 3], Rotation.from_matrix(D[:3, :3]).as_rotvec()
 
 

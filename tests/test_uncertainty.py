@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from estimator import se3
+from estimator import kernels, se3
 from planning import HandE, group_by_axis, l_bar, plan_grasps, rank_triplets
 from planning.dual_arm import DualArmCell
 from planning.errors import ConfigError, UncertifiedPlanError
@@ -76,9 +76,9 @@ def test_propagate_is_the_relative_pose_through_the_holding_hand():
     F1 = conform(np.stack([se3.exp(rng.normal(scale=0.05, size=6))]))
     # Holder at H, object at H inv(F1) inv(G1); receiver commanded at H inv(G1) G2.
     H = se3.exp(rng.normal(size=6))
-    T_world_object = H @ np.linalg.inv(F1[0]) @ np.linalg.inv(G1)
-    J_cmd = H @ np.linalg.inv(G1) @ G2
-    want = np.linalg.inv(T_world_object @ G2) @ J_cmd
+    T_world_object = H @ se3.inverse(F1[0]) @ se3.inverse(G1)
+    J_cmd = H @ se3.inverse(G1) @ G2
+    want = se3.inverse(T_world_object @ G2) @ J_cmd
     np.testing.assert_allclose(propagate(F1, G1, G2)[0], want, atol=1e-12)
     np.testing.assert_allclose(propagate(np.eye(4)[None], G1, G2)[0], np.eye(4), atol=1e-12)
 
@@ -86,16 +86,16 @@ def test_propagate_is_the_relative_pose_through_the_holding_hand():
 def test_a_placement_beyond_the_opening_margin_is_caught_before_the_fingers_land(checker):
     g = _top_grasp()
     shift = placement_error(np.array([[0.0, 0.0, 0.0], [0.005, 0.0, 0.0], [0.014, 0.0, 0.0]]))
-    delta = propagate(np.linalg.inv(shift), np.eye(4), g.T_object_grasp)
+    delta = propagate(kernels.inverse(shift), np.eye(4), g.T_object_grasp)
     # 37 mm opening around a 25 mm bar: 6 mm per side; 50 mm: 12.5 mm per side.
     narrow = step_check(checker, g, delta, 0.037)
     wide = step_check(checker, g, delta, 0.050)
     assert narrow.approach_clear.tolist() == [True, True, False]
     assert wide.approach_clear.tolist() == [True, True, False]
-    mid = step_check(checker, g, propagate(np.linalg.inv(placement_error(
+    mid = step_check(checker, g, propagate(kernels.inverse(placement_error(
         np.array([[0.009, 0.0, 0.0]]))), np.eye(4), g.T_object_grasp), 0.050)
     assert bool(mid.ok[0]) and not bool(step_check(
-        checker, g, propagate(np.linalg.inv(placement_error(np.array([[0.009, 0.0, 0.0]]))),
+        checker, g, propagate(kernels.inverse(placement_error(np.array([[0.009, 0.0, 0.0]]))),
                               np.eye(4), g.T_object_grasp), 0.037).ok[0])
     # The slide across the jaw is pinned: nothing of it is left after conformance.
     np.testing.assert_allclose(narrow.free[:, 1, 3], 0.0, atol=1e-15)
