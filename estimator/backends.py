@@ -272,7 +272,9 @@ def finish_estimate(
     elif linearisation is not None:
         r_all, J_all = linearisation
     if covariance is None:
-        covariance = scaled_covariance(J_all)
+        stack = getattr(obs, "stack", None)
+        covariance = scaled_covariance(J_all, normal_equations=prior is None and stack is not None
+                                       and stack.plan.well_conditioned)
     elif callable(covariance):
         covariance = covariance()
     t_done = time.perf_counter()

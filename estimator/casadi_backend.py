@@ -28,9 +28,11 @@ import numpy as np
 
 from estimator import se3
 from estimator.backends import finish_estimate
+from estimator.casadi_compile import compiled
 from estimator.closed_form import exact_pose
 from estimator.diagnostics import DEFAULT_CONFIDENCE
 from estimator.errors import ConvergenceError, check_number
+from estimator.grasp_stack import grasp_stack
 from estimator.measurement import PINNED
 from estimator.observability import RANK_TOL
 from estimator.problem import PosePrior, prepare
@@ -210,25 +212,44 @@ def _solve_function(f: ca.Function, n: int, steps: int) -> ca.Function:
 
 
 class _Solver:
-    """:func:`solve_function` evaluated in place on numpy memory (see :class:`_Evaluator`)."""
+    """:func:`solve_function` evaluated in place on numpy memory (see :class:`_Evaluator`).
+
+    Evaluated by CasADi's virtual machine until the compiled twin of the function is ready
+    (:func:`estimator.casadi_compile.compiled`), then by the compiled code, on the same arrays.
+    """
 
     def __init__(self, f: ca.Function, n: int) -> None:
-        self._buffer, self._eval = _solve_function(f, n, SOLVE_STEPS).buffer()
+        self._function = _solve_function(f, n, SOLVE_STEPS)
         self._in = [np.zeros(16 * n), np.zeros(16 * n), np.zeros(3 * n)]
         self._out = [np.zeros(16), np.zeros(3 * n), np.zeros(18 * n), np.zeros(1)]
-        for i, a in enumerate(self._in):
-            self._buffer.set_arg(i, a)
-        for i, a in enumerate(self._out):
-            self._buffer.set_res(i, a)
+        self._buffer, self._eval = self._bind(self._function)
+        self._compiled = False
         self._n = n
+        self._plan: object = None
+
+    def _bind(self, function: ca.Function) -> tuple:
+        buffer, evaluate = function.buffer()
+        for i, a in enumerate(self._in):
+            buffer.set_arg(i, a)
+        for i, a in enumerate(self._out):
+            buffer.set_res(i, a)
+        return buffer, evaluate
 
     def __call__(self, observations: Sequence[GraspObservation]) -> tuple[np.ndarray, ...]:
         """``(T, r, J, step)`` of the solve."""
+        if not self._compiled:
+            native = compiled(self._function)
+            if native is not None:
+                self._buffer, self._eval = self._bind(native)
+                self._compiled = True
         # Column-major (4, 4 n) side by side is each pose's transpose, one after the other.
         n = self._n
-        self._in[0].reshape(n, 4, 4)[...] = [o.T_object_grasp.T for o in observations]
-        self._in[1].reshape(n, 4, 4)[...] = [o.T_ref_grasp.T for o in observations]
-        self._in[2].reshape(n, 3)[...] = [o.sqrt_information for o in observations]
+        stack = grasp_stack(observations)
+        if stack.plan is not self._plan:  # the planned poses and weights: once per plan
+            self._in[0].reshape(n, 4, 4)[...] = stack.plan.T_object_grasp.transpose(0, 2, 1)
+            self._in[2].reshape(n, 3)[...] = stack.plan.sqrt_information
+            self._plan = stack.plan
+        self._in[1].reshape(n, 4, 4)[...] = stack.T_ref_grasp.transpose(0, 2, 1)
         self._eval()
         o = self._out
         return (o[0].reshape(4, 4, order="F").copy(), o[1].copy(),

@@ -11,6 +11,7 @@ import numpy as np
 from estimator import kernels, se3
 from estimator.errors import DegenerateGraspsError, InvalidOptionError
 from estimator.geometry import check_observations, check_spanning
+from estimator.grasp_stack import grasp_stack
 from estimator.measurement import commanded_poses, stacked_residuals
 from estimator.types import GraspObservation, PoseEstimate
 
@@ -65,15 +66,16 @@ def exact_pose(
         T = _exact_pose_three(observations)
         if T is not None:
             return T
-    T_og = np.array([o.T_object_grasp for o in observations])
-    T_rg = np.array([o.T_ref_grasp for o in observations])
-    sigmas = np.array([(o.sigma_rotation, o.sigma_translation) for o in observations])
+    stack = grasp_stack(observations)
+    T_og, T_rg = stack.plan.T_object_grasp, stack.T_ref_grasp
     return kernels.exact_pose(T_og[:, :3, 1], T_rg[:, :3, 1], T_og[:, :3, 3], T_rg[:, :3, 3],
-                              sigmas[:, 0], sigmas[:, 1])
+                              stack.plan.sigma_rotation, stack.plan.sigma_translation)
 
 
 #: Newton iterations of the polar decomposition in :func:`_exact_pose_three` before it gives up.
 _POLAR_ITERATIONS = 40
+#: Largest change of an entry of the polar iterate at which it has converged (see the loop).
+_POLAR_DONE = 1e-9
 
 
 def _exact_pose_three(observations: Sequence[GraspObservation]) -> np.ndarray | None:
@@ -82,20 +84,20 @@ def _exact_pose_three(observations: Sequence[GraspObservation]) -> np.ndarray | 
     This is the start of every optimised estimate, where numpy's per-call overhead would be
     most of the time. The Kabsch rotation ``U V^T`` of ``B = sum w_k b_k a_k^T`` is the
     orthogonal polar factor of ``B`` when ``det B > 0``, found by Newton's iteration
-    ``X <- (g X + X^-T / g) / 2`` (scaled by ``g = |det X|^(-1/3)``), quadratically convergent;
+    ``X <- (g X + X^-T / g) / 2`` (scaled by ``g = |det X|^(-1/3)``), quadratically convergent
+    (the error after a step is about the square of its change: a change below 1e-9 ends it);
     three offsets fix the position by Cramer's rule. Returns ``None`` (the caller uses the SVD)
     if ``det B <= 0`` or the iteration has not converged.
     """
-    o0, o1, o2 = observations
-    g = np.array([o0.T_object_grasp, o1.T_object_grasp, o2.T_object_grasp,
-                  o0.T_ref_grasp, o1.T_ref_grasp, o2.T_ref_grasp])[:, :3, [1, 3]].tolist()
-    # B = sum_k w_k b_k a_k^T with a_k = g[k][:][0] (planned axis), b_k = g[3 + k][:][0].
+    stack = grasp_stack(observations)
+    plan, rows = stack.plan, stack.rows
+    # B = sum_k w_k b_k a_k^T with a_k the planned axis, b_k = rows[k][i][1] the measured one.
     B = [[0.0] * 3 for _ in range(3)]
-    for k, o in enumerate(observations):
-        w = 1.0 / (o.sigma_rotation * o.sigma_rotation)
-        (a0, _), (a1, _), (a2, _) = g[k]
+    for k in range(3):
+        w = plan.w_rotation[k]
+        a0, a1, a2 = plan.axes[k]
         for i in range(3):
-            wb = w * g[3 + k][i][0]
+            wb = w * rows[k][i][1]
             row = B[i]
             row[0] += wb * a0
             row[1] += wb * a1
@@ -116,9 +118,12 @@ def _exact_pose_three(observations: Sequence[GraspObservation]) -> np.ndarray | 
              [gam * d + h * c10, gam * e + h * c11, gam * f + h * c12],
              [gam * p + h * c20, gam * q + h * c21, gam * r + h * c22]]
         (A, Bb, C), (D, E, F), (P, Q, S) = X
-        change = max(abs(A - a), abs(Bb - b), abs(C - c), abs(D - d), abs(E - e), abs(F - f),
-                     abs(P - p), abs(Q - q), abs(S - r))
-        if change < 1e-15:
+        # The iteration maps each singular value s to (g s + 1 / (g s)) / 2: a change below
+        # _POLAR_DONE (X near unit scale) leaves an error below its square, under rounding.
+        if (abs(A - a) < _POLAR_DONE and abs(Bb - b) < _POLAR_DONE and abs(C - c) < _POLAR_DONE
+                and abs(D - d) < _POLAR_DONE and abs(E - e) < _POLAR_DONE
+                and abs(F - f) < _POLAR_DONE and abs(P - p) < _POLAR_DONE
+                and abs(Q - q) < _POLAR_DONE and abs(S - r) < _POLAR_DONE):
             break
     else:
         return None
@@ -126,7 +131,7 @@ def _exact_pose_three(observations: Sequence[GraspObservation]) -> np.ndarray | 
     # n_k = R a_k; n_k . p = n_k . (p_ref_grasp_k - R p_object_grasp_k).
     N, rhs = [], []
     for k in range(3):
-        a_k, po, pr = [v[0] for v in g[k]], [v[1] for v in g[k]], [v[1] for v in g[3 + k]]
+        a_k, po, pr = plan.axes[k], plan.centres[k], [v[3] for v in rows[k][:3]]
         n_k = [R[i][0] * a_k[0] + R[i][1] * a_k[1] + R[i][2] * a_k[2] for i in range(3)]
         d_k = [pr[i] - (R[i][0] * po[0] + R[i][1] * po[1] + R[i][2] * po[2]) for i in range(3)]
         N.append(n_k)

@@ -15,7 +15,12 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["scaled_covariance", "scaled_gauss_newton_step"]
+__all__ = [
+    "NORMAL_EQUATIONS_COND",
+    "scaled_condition",
+    "scaled_covariance",
+    "scaled_gauss_newton_step",
+]
 
 
 def _column_scale(J: np.ndarray) -> np.ndarray:
@@ -36,13 +41,33 @@ def scaled_gauss_newton_step(J: np.ndarray, r: np.ndarray) -> np.ndarray:
     return D * y
 
 
-def scaled_covariance(J: np.ndarray) -> np.ndarray:
+#: Column-scaled condition number below which :func:`scaled_covariance` may square it.
+NORMAL_EQUATIONS_COND = 30.0
+
+
+def scaled_condition(J: np.ndarray) -> float:
+    """Condition number of ``J`` with unit columns (``inf`` if rank deficient)."""
+    s = np.linalg.svd(J * _column_scale(J)[..., None, :], compute_uv=False)
+    return float(s[0] / s[-1]) if s[-1] > 0 else float("inf")
+
+
+def scaled_covariance(J: np.ndarray, *, normal_equations: bool = False) -> np.ndarray:
     """``(..., k, k)`` symmetric ``inv(J^T J)`` by column-scaled QR.
 
     Args:
         J: ``(..., m, k)`` whitened Jacobian of full column rank.
+        normal_equations: The caller knows that the column-scaled ``J`` has a condition number
+            below :data:`NORMAL_EQUATIONS_COND` (e.g. from the planned grasps, see
+            :attr:`estimator.grasp_stack.PlannedGeometry.well_conditioned`): invert the scaled
+            normal matrix instead of a QR factor, which squares that condition number (below
+            1e3: an error below 1e-13 relative) at a third of the cost.
     """
     D = _column_scale(J)
-    R_inv = np.linalg.inv(np.linalg.qr(J * D[..., None, :], mode="r"))
-    C = (R_inv @ np.swapaxes(R_inv, -1, -2)) * D[..., :, None] * D[..., None, :]
+    Js = J * D[..., None, :]
+    if normal_equations:
+        C = np.linalg.inv(np.swapaxes(Js, -1, -2) @ Js)
+    else:
+        R_inv = np.linalg.inv(np.linalg.qr(Js, mode="r"))
+        C = R_inv @ np.swapaxes(R_inv, -1, -2)
+    C = C * D[..., :, None] * D[..., None, :]
     return 0.5 * (C + np.swapaxes(C, -1, -2))

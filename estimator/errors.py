@@ -122,6 +122,10 @@ def check_number(name: str, value: object, *, low: float, high: float = float("i
         integer: Require an ``int``.
         low_open: Whether ``low`` itself is excluded.
     """
+    if (type(value) is float and not integer) or type(value) is int:
+        # The common case without the abstract-class checks below (this runs on every call).
+        if (value > low if low_open else value >= low) and value < high:
+            return
     import math
     import numbers
 

@@ -9,8 +9,9 @@ from collections.abc import Sequence
 import numpy as np
 
 from estimator.errors import DegenerateGraspsError, InvalidObservationError, check_number
-from estimator.plausibility import check_sigmas, check_units
-from estimator.symmetry import resolve_symmetry
+from estimator.grasp_stack import GraspStack, planned_geometry, stack_measured
+from estimator.plausibility import check_separations, separations
+from estimator.symmetry import readings_agree, resolve_symmetry
 from estimator.types import GraspObservation
 
 __all__ = ["axis_angle_deg", "check_observations", "check_spanning", "spanning_margin_deg"]
@@ -30,8 +31,11 @@ class _CheckedObservations(list):
     """The list :func:`check_observations` returns: passing it again skips the checks.
 
     Every estimate checks its input twice (:func:`estimator.estimate`, then the back end); the
-    list is the one made here, so it has not changed since.
+    list is the one made here, so it has not changed since. ``stack`` is its
+    :class:`estimator.grasp_stack.GraspStack`, the arrays every method then reads.
     """
+
+    stack: GraspStack | None = None
 
 
 def check_observations(observations: object) -> list[GraspObservation]:
@@ -40,6 +44,8 @@ def check_observations(observations: object) -> list[GraspObservation]:
     Raises if an item is not a :class:`GraspObservation`. A reading reported 180 deg about its
     approach axis (the same physical grasp) is replaced by the one the plan meant
     (:func:`estimator.symmetry.resolve_symmetry`), so that every method sees the same grasps.
+    The checks run on the grasps stacked once (:mod:`estimator.grasp_stack`); what depends on
+    the plan alone is computed once per plan.
 
     Raises:
         InvalidObservationError: If an item is not a :class:`GraspObservation`, or a sigma is
@@ -60,13 +66,22 @@ def check_observations(observations: object) -> list[GraspObservation]:
             f"expected a sequence of GraspObservation, got {type(observations).__name__}"
         ) from exc
     for k, o in enumerate(obs):
-        if not isinstance(o, GraspObservation):
+        if type(o) is not GraspObservation and not isinstance(o, GraspObservation):
             raise InvalidObservationError(
                 f"observations[{k}] is a {type(o).__name__}, not a GraspObservation"
             )
-    check_sigmas(obs)
-    check_units(obs)
-    return _CheckedObservations(resolve_symmetry(obs)[0])
+    plan = planned_geometry(obs)  # the sigma check, on a plan not seen before
+    T_rg = stack_measured(obs)
+    if len(obs) >= 2:
+        # estimator.plausibility.check_units and the agreement test of resolve_symmetry on the
+        # stacked arrays; only a set with a turned reading takes the full resolution.
+        check_separations(plan.separation, separations(T_rg[:, :3, 3]))
+        if not readings_agree(T_rg[:, :3, :3], plan.R_grasp_object):
+            obs = resolve_symmetry(obs)[0]
+            T_rg = stack_measured(obs)
+    out = _CheckedObservations(obs)
+    out.stack = GraspStack(plan, T_rg)
+    return out
 
 
 def _clearly_spanning(axes: np.ndarray, min_angle_deg: float) -> bool:
@@ -149,8 +164,14 @@ def check_spanning(
             f"{n} grasp(s) given: at least {min_count} with non-parallel jaw axes are needed "
             "to pin all six pose coordinates (each grasp pins 3)"
         )
+    stack = getattr(observations, "stack", None)
+    passed = ("spanning", float(min_angle_deg), min_count)
+    if stack is not None and passed in stack.plan.passed:
+        return  # the planned axes passed this test before
     axes = np.array([o.axis_object for o in observations])
     if n == 3 and _clearly_spanning(axes, min_angle_deg):
+        if stack is not None:
+            stack.plan.passed.add(passed)
         return
     if n == 3:
         # axis_angle_deg of every pair at once (this check runs before every estimate).
@@ -174,3 +195,5 @@ def check_spanning(
             f"spanning margin); best-fit plane normal to {normal.round(6).tolist()} "
             "(object frame): translation along that normal is not observable"
         )
+    if stack is not None:
+        stack.plan.passed.add(passed)

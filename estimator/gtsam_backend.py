@@ -112,21 +112,27 @@ def _pose3_factors(
     caller has it: its rows ``3k:3k+3`` are the square-root information.
     """
     n = len(observations)
-    if J0 is None:
-        from estimator.observability import information_jacobian
+    stack = getattr(observations, "stack", None)
+    plain = stack is not None and mestimator is None and bool(np.all(scales == 1.0))
+    models = stack.plan.memo.get("gtsam noise") if plain else None
+    if models is None:
+        if J0 is None:
+            from estimator.observability import information_jacobian
 
-        J0 = information_jacobian(observations)
-    S = np.zeros((n, 6, 6))
-    S[:, :3] = J0[: 3 * n].reshape(n, 3, 6) * scales[:, None, None]
-    M = (np.array([o.T_ref_grasp for o in observations])
-         @ np.array([o.T_grasp_object for o in observations]))
-    out = []
-    for k in range(n):
-        noise = _sqrt_information_model(S[k])
+            J0 = information_jacobian(observations)
+        S = np.zeros((n, 6, 6))
+        S[:, :3] = J0[: 3 * n].reshape(n, 3, 6) * scales[:, None, None]
+        models = [_sqrt_information_model(S[k]) for k in range(n)]
         if mestimator is not None:
-            noise = gtsam.noiseModel.Robust.Create(mestimator, noise)
-        out.append(gtsam.PriorFactorPose3(_KEY, gtsam.Pose3(M[k]), noise))
-    return out
+            models = [gtsam.noiseModel.Robust.Create(mestimator, m) for m in models]
+        if plain:  # the plan's own models, reused for every trial of the plan
+            stack.plan.memo["gtsam noise"] = models
+    if stack is not None:
+        M = stack.T_ref_grasp @ stack.plan.T_grasp_object
+    else:
+        M = (np.array([o.T_ref_grasp for o in observations])
+             @ np.array([o.T_grasp_object for o in observations]))
+    return [gtsam.PriorFactorPose3(_KEY, gtsam.Pose3(M[k]), models[k]) for k in range(n)]
 
 
 def _graph(
@@ -149,7 +155,9 @@ def _graph(
     if factors == "pose3":
         if J0 is not None and len(keep) < len(observations):
             J0 = J0.reshape(-1, 3, 6)[keep].reshape(-1, 6)
-        for f in _pose3_factors([observations[k] for k in keep], np.sqrt(w[keep]), m, J0):
+        kept = observations if len(keep) == len(observations) else [observations[k]
+                                                                    for k in keep]
+        for f in _pose3_factors(kept, np.sqrt(w[keep]), m, J0):
             graph.add(f)
     else:
         noise = gtsam.noiseModel.Unit.Create(3)
@@ -399,40 +407,89 @@ def estimate_gtsam(
             T0, its, _ = _optimise(_graph(obs, pr, robust="huber", threshold=threshold,
                                           factors=fac, J0=J0), T0, max_iterations)
         graph = _graph(obs, pr, robust=robust, threshold=threshold, factors=fac, J0=J0)
-        T, iterations, cost, values = _optimise_values(graph, T0, max_iterations)
+        solved = None
+        if robust is None and pr is None and initial is None:
+            # From the exact closed form, within the noise of the optimum: Gauss-Newton.
+            solved = _gauss_newton(graph, T0, min(max_iterations, GAUSS_NEWTON_STEPS))
+        if solved is not None:
+            values, iterations, delta = solved
+            extra["polish_step"] = delta
+        else:
+            T, iterations, cost, values = _optimise_values(graph, T0, max_iterations)
         iterations += its
         if robust is not None:
             _require_weighted_observable(T, obs, pr, robust, threshold, rank_tol)
             # Issue 11: what the kernel treats as outliers, for the reliability state.
             norms = np.linalg.norm(stacked_residuals(T, obs), axis=1)
             extra["rejected"] = tuple(int(k) for k in np.flatnonzero(norms > threshold))
-    residuals = None
-    if robust is None:
+    if robust is None and solved is None:
         # LM stops on the relative decrease of a quadratic cost, which cannot resolve the optimum
         # below ~1e-6 of a sigma (the decrease is the square of that); one Gauss-Newton step
         # lands on it to machine precision. GTSAM takes it on its own graph.
-        try:
-            delta = graph.linearize(values).optimize()
-        except RuntimeError:
-            delta = _scaled_step(graph, values)  # issue 11: badly scaled, well posed
+        delta = _step(graph, values)
         values = values.retract(delta)
-        T = values.atPose3(_KEY).matrix()
-        cost = float(graph.error(values))
         extra["polish_step"] = delta.at(_KEY)
         iterations += 1  # the polishing step is a Gauss-Newton iteration too
-        residuals = np.array([graph.at(k).whitenedError(values)[:3] for k in range(len(obs))])
+    T = values.atPose3(_KEY).matrix()
     t_solved = time.perf_counter()
-
-    def marginal() -> np.ndarray:
-        try:
-            return gtsam.Marginals(graph, values).marginalCovariance(_KEY)
-        except RuntimeError:
-            # Issue 11: "Indeterminate linear system" on a badly scaled, well-posed problem.
-            return scaled_covariance(graph.linearize(values).jacobian()[0])
-
+    # The graph linearised at the solution: its whitened Jacobian is the information of the one
+    # variable, whose inverse is GTSAM's marginal covariance (gtsam.Marginals); b is minus the
+    # whitened error, so the grasp residuals are its first rows per factor.
+    A, b = graph.linearize(values).jacobian()
+    residuals = None
+    if robust is None:
+        rows = 6 if fac == "pose3" else 3  # a PriorFactorPose3 has three zero rows
+        n_kept = len(obs)
+        residuals = -b[: rows * n_kept].reshape(n_kept, rows)[:, :3]
+        cost = 0.5 * float(b @ b)
+    stack = getattr(obs, "stack", None)
+    covariance = scaled_covariance(A, normal_equations=pr is None and stack is not None
+                                   and stack.plan.well_conditioned)
     return finish_estimate(
         problem, T, method="gtsam", iterations=iterations,
         times=(t_start, t0, t_solved), confidence=confidence, rank_tol=rank_tol,
-        covariance=marginal, residuals=residuals, final_cost=cost,
+        covariance=lambda: covariance, residuals=residuals, final_cost=cost,
         extras={"robust": robust, **extra},
     )
+
+
+#: Gauss-Newton steps from the exact closed form before :func:`estimate_gtsam` falls back to
+#: Levenberg-Marquardt: it needs three (steps of 1e-4, 1e-8, below 1e-12 of rad or m).
+GAUSS_NEWTON_STEPS = 6
+#: Largest component of a Gauss-Newton step (rad, m) at which the solve has converged.
+STEP_TOL = 1e-12
+#: Steps smaller than this (rad, m) decrease the cost by less than its rounding: not tested.
+_ROUNDING_STEP = 1e-8
+
+
+def _step(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values) -> gtsam.VectorValues:
+    """The Gauss-Newton step of ``graph`` at ``values``, by GTSAM's elimination."""
+    try:
+        return graph.linearize(values).optimize()
+    except RuntimeError:
+        return _scaled_step(graph, values)  # issue 11: badly scaled, well posed
+
+
+def _gauss_newton(
+    graph: gtsam.NonlinearFactorGraph, T_start: np.ndarray, steps: int
+) -> tuple[gtsam.Values, int, np.ndarray] | None:
+    """Undamped Gauss-Newton on ``graph`` from ``T_start``: ``(values, steps, last step)``.
+
+    ``None`` if no step fell below :data:`STEP_TOL` within ``steps`` or the cost grew (the
+    caller then runs Levenberg-Marquardt).
+    """
+    values = gtsam.Values()
+    values.insert(_KEY, gtsam.Pose3(T_start))
+    cost = graph.error(values)
+    for it in range(1, steps + 1):
+        delta = _step(graph, values)
+        values = values.retract(delta)
+        dx = delta.at(_KEY)
+        if float(np.max(np.abs(dx))) < STEP_TOL:
+            return values, it, dx
+        if float(np.max(np.abs(dx))) > _ROUNDING_STEP:  # below: a decrease under rounding
+            new_cost = graph.error(values)
+            if not new_cost <= cost:
+                return None
+            cost = new_cost
+    return None

@@ -21,6 +21,7 @@ __all__ = [
     "NEAR_PI",
     "exact_pose",
     "exp_coefficients",
+    "information_rows",
     "inverse",
     "log_coefficient",
     "pinned_residuals",
@@ -115,10 +116,10 @@ def _coefficients_exp(t2: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarra
 
 
 def _horner(t2: float, series: tuple[float, ...]) -> float:
-    out = 0.0
-    for c in reversed(series):
-        out = out * t2 + c
-    return out
+    # Five terms unrolled (this is on the path of every scalar logarithm); the same
+    # evaluation order as the loop of _series_or.
+    c0, c1, c2, c3, c4 = series
+    return (((c4 * t2 + c3) * t2 + c2) * t2 + c1) * t2 + c0
 
 
 def exp_coefficients(t2: float) -> tuple[float, float, float]:
@@ -237,6 +238,18 @@ def se3_adjoint(T: np.ndarray) -> np.ndarray:
     Ad[..., 3:, 3:] = R
     Ad[..., 3:, :3] = skew(T[..., :3, 3]) @ R
     return Ad
+
+
+def information_rows(sqrt_information: np.ndarray, adjoint_grasp_object: np.ndarray) -> np.ndarray:
+    """``(3n, 6)`` whitened Jacobian at zero residual: rows ``-W_k P Ad(inv(T_object_grasp_k))``.
+
+    Args:
+        sqrt_information: ``(n, 3)`` whitening weights ``[1/sr, 1/sr, 1/st]``.
+        adjoint_grasp_object: ``(n, 6, 6)`` adjoints of ``inv(T_object_grasp)``.
+    """
+    w = sqrt_information.reshape(-1, 3)
+    Ad = adjoint_grasp_object.reshape(-1, 6, 6)
+    return (-w[:, :, None] * Ad[:, _PINNED]).reshape(-1, 6)
 
 
 def pinned_residuals(

@@ -19,6 +19,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from estimator import kernels, se3
+from estimator.grasp_stack import grasp_stack
 from estimator.types import GraspObservation
 
 __all__ = [
@@ -42,18 +43,8 @@ def grasp_error(T_ref_object: np.ndarray, obs: GraspObservation) -> np.ndarray:
 
 
 def _error_pose(T_ref_object: np.ndarray, obs: GraspObservation) -> np.ndarray:
-    """``inv(T_ref_object @ T_object_grasp) @ T_ref_grasp``, the closed-form inverse inline.
-
-    This is the hot path of every estimator; the operations are those of ``se3.inverse`` and
-    ``se3.make_pose`` without their call overhead.
-    """
-    T_ref_grasp_pred = T_ref_object @ obs.T_object_grasp
-    Rt = T_ref_grasp_pred[:3, :3].T
-    T_inv = np.zeros((4, 4))
-    T_inv[:3, :3] = Rt
-    T_inv[:3, 3] = -Rt @ T_ref_grasp_pred[:3, 3]
-    T_inv[3, 3] = 1.0
-    return T_inv @ obs.T_ref_grasp
+    """``inv(T_ref_object @ T_object_grasp) @ T_ref_grasp``."""
+    return se3.inverse(T_ref_object @ obs.T_object_grasp) @ obs.T_ref_grasp
 
 
 def grasp_residual(
@@ -93,20 +84,23 @@ def stacked_residuals(
     """``(N, 3)`` whitened residuals of every grasp at ``T_ref_object``.
 
     A few grasps one by one (scalar logarithm), more as one stack (:mod:`estimator.kernels`):
-    below ~10 grasps numpy's per-call overhead outweighs the stacking.
+    below ~10 grasps numpy's per-call overhead outweighs the stacking. The arrays come from the
+    grasps' :class:`estimator.grasp_stack.GraspStack` (made by the checks).
     """
-    if len(observations) <= _SCALAR_MAX:
-        T_object_ref = se3.inverse(np.asarray(T_ref_object, dtype=float))
-        return np.array([
-            o.sqrt_information * se3.log(o.T_grasp_object @ T_object_ref @ o.T_ref_grasp)[_PINNED]
-            for o in observations
-        ]).reshape(-1, 3)
-    return kernels.pinned_residuals(
-        np.asarray(T_ref_object, dtype=float),
-        np.array([o.T_grasp_object for o in observations]),
-        np.array([o.T_ref_grasp for o in observations]),
-        np.array([o.sqrt_information for o in observations]),
-    )
+    stack = grasp_stack(observations)
+    plan = stack.plan
+    T = np.asarray(T_ref_object, dtype=float)
+    if plan.n > _SCALAR_MAX:
+        return kernels.pinned_residuals(T, plan.T_grasp_object, stack.T_ref_grasp,
+                                        plan.sqrt_information)
+    E = plan.T_grasp_object @ se3.inverse(T) @ stack.T_ref_grasp
+    out = []
+    for k, (rows, (w0, w1, w2)) in enumerate(zip(E[:, :3].tolist(), plan.weights, strict=True)):
+        e = se3.log_components(rows)
+        if e is None:  # near a half turn
+            e = kernels.se3_log(E[k]).tolist()
+        out.append([w0 * e[0], w1 * e[2], w2 * e[4]])
+    return np.array(out).reshape(-1, 3)
 
 
 def commanded_poses(observations: Sequence[GraspObservation]) -> list[np.ndarray | None]:

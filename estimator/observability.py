@@ -21,8 +21,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from estimator import kernels
 from estimator.errors import UnobservableError
-from estimator.measurement import PINNED, grasp_residual
+from estimator.measurement import grasp_residual
 from estimator.types import GraspObservation
 
 if TYPE_CHECKING:
@@ -42,7 +43,6 @@ __all__ = [
 #: Relative singular value of the whitened Jacobian below which a direction is unobservable.
 RANK_TOL = 1e-9
 _AXES = ("x", "y", "z")
-_PINNED_ROWS = list(PINNED)  # a list: numpy reads a tuple index as one index per axis
 
 
 def information_jacobian(
@@ -52,9 +52,8 @@ def information_jacobian(
 
     ``J^T J`` is the Fisher information of the body perturbation ``[omega, v]`` of the pose.
     """
-    w = np.array([o.sqrt_information for o in observations]).reshape(-1, 3)
-    Ad = np.array([o.adjoint_grasp_object for o in observations]).reshape(-1, 6, 6)
-    J0 = (-w[:, :, None] * Ad[:, _PINNED_ROWS]).reshape(-1, 6)
+    J0 = kernels.information_rows(np.array([o.sqrt_information for o in observations]),
+                                  np.array([o.adjoint_grasp_object for o in observations]))
     return J0 if prior is None else np.vstack([J0, prior.whitener])
 
 

@@ -24,7 +24,14 @@ import numpy as np
 from estimator.errors import InvalidObservationError
 from estimator.types import SIGMA_RANGE, GraspObservation
 
-__all__ = ["MAX_SPAN", "ImplausibleUnitsError", "check_sigmas", "check_units"]
+__all__ = [
+    "MAX_SPAN",
+    "ImplausibleUnitsError",
+    "check_separations",
+    "check_sigmas",
+    "check_units",
+    "separations",
+]
 
 #: Largest distance between two jaw centres of one plan accepted as metres, m.
 MAX_SPAN = 10.0
@@ -39,15 +46,33 @@ class ImplausibleUnitsError(InvalidObservationError):
     """The grasps' geometry says that poses are in different (or wrong) units."""
 
 
-def _separations(points: np.ndarray) -> np.ndarray:
-    """``(k, 2)`` mean and largest distance between two points of each of ``k`` point sets.
+#: Above this many points, :func:`separations` uses array operations.
+_SCALAR_MAX = 8
 
-    ``points`` is ``(k, n, 3)``; this runs before every estimate, so once for both sets.
+
+def separations(points: Sequence[Sequence[float]] | np.ndarray) -> tuple[float, float]:
+    """Mean and largest distance between two of ``n`` points ``(n, 3)``, m (zeros below 2).
+
+    This runs before every estimate: a few points in scalar arithmetic, more as arrays.
     """
-    diff = points[:, :, None, :] - points[:, None, :, :]
-    d = np.sqrt(np.einsum("aijk,aijk->aij", diff, diff)).reshape(len(points), -1)
-    n = points.shape[1]
-    return np.stack([d.sum(axis=1) / (n * (n - 1)), d.max(axis=1)], axis=1)
+    n = len(points)
+    if n < 2:
+        return 0.0, 0.0
+    if n > _SCALAR_MAX:
+        p = np.asarray(points, dtype=float)
+        diff = p[:, None, :] - p[None, :, :]
+        d = np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))
+        return float(d.sum() / (n * (n - 1))), float(d.max())
+    pts = points.tolist() if isinstance(points, np.ndarray) else points
+    total, largest = 0.0, 0.0
+    for i in range(n):
+        x0, y0, z0 = pts[i]
+        for j in range(i + 1, n):
+            x1, y1, z1 = pts[j]
+            d = math.sqrt((x1 - x0) ** 2 + (y1 - y0) ** 2 + (z1 - z0) ** 2)
+            total += d
+            largest = max(largest, d)
+    return 2.0 * total / (n * (n - 1)), largest
 
 
 def _unit_pair(ratio: float) -> str:
@@ -66,12 +91,19 @@ def check_units(observations: Sequence[GraspObservation]) -> None:
             closer together or farther apart than the planned ones, by more than 2 cm, naming
             the likely units; or the plan spans more than :data:`MAX_SPAN`.
     """
-    n = len(observations)
-    if n < 2:
+    if len(observations) < 2:
         return
-    points = np.array([[o.T_object_grasp[:3, 3] for o in observations],
-                       [o.T_ref_grasp[:3, 3] for o in observations]])
-    (plan, plan_max), (meas, meas_max) = _separations(points).tolist()
+    check_separations(separations([o.T_object_grasp[:3, 3] for o in observations]),
+                      separations([o.T_ref_grasp[:3, 3] for o in observations]))
+
+
+def check_separations(planned: tuple[float, float], measured: tuple[float, float]) -> None:
+    """:func:`check_units` on the :func:`separations` of the planned and measured jaw centres.
+
+    Raises:
+        ImplausibleUnitsError: As :func:`check_units`.
+    """
+    (plan, plan_max), (meas, meas_max) = planned, measured
     if abs(meas - plan) > _SLACK and max(meas, plan) > _RATIO * min(meas, plan):
         if meas > plan:
             which = ("the measured jaw poses look like millimetres (or the plan like metres "

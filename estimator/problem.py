@@ -11,7 +11,8 @@ from estimator import se3
 from estimator.closed_form import exact_pose
 from estimator.errors import DegenerateGraspsError, InvalidPriorError, check_number
 from estimator.geometry import check_observations, check_spanning
-from estimator.observability import checked_observability, information_jacobian, observability
+from estimator.grasp_stack import grasp_stack
+from estimator.observability import checked_observability, observability
 from estimator.types import GraspObservation, frozen_array
 
 __all__ = [
@@ -215,10 +216,16 @@ def prepare(
     # Smallest over largest eigenvalue of the information far above rank_tol^2 and the rounding
     # of eigvalsh (1e-16) proves full rank without the SVD; anything else gets the SVD check,
     # which names the unobservable directions.
-    J0 = information_jacobian(obs, pr)
-    lam = np.linalg.eigvalsh(J0.T @ J0)
-    if not lam[0] > max(1e-12, rank_tol**2) * lam[-1]:
-        checked_observability(obs, pr, rank_tol)
+    plan = grasp_stack(obs).plan
+    J0 = plan.information_jacobian if pr is None else np.vstack(
+        [plan.information_jacobian, pr.whitener])
+    full_rank = ("full rank", float(rank_tol))
+    if pr is not None or full_rank not in plan.passed:  # without a prior: once per plan
+        lam = np.linalg.eigvalsh(J0.T @ J0)
+        if not lam[0] > max(1e-12, rank_tol**2) * lam[-1]:
+            checked_observability(obs, pr, rank_tol)
+        if pr is None:
+            plan.passed.add(full_rank)
     if pr is None:
         # Full rank is not enough: axes 0.01 deg apart are observable with metres of std.
         check_spanning(obs, min_angle_deg=min_angle_deg)

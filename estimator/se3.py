@@ -21,6 +21,7 @@ __all__ = [
     "exp",
     "inverse",
     "log",
+    "log_components",
     "log_derivative",
     "make_pose",
     "orthonormalized",
@@ -129,9 +130,17 @@ def make_pose(R: np.ndarray, p: np.ndarray) -> np.ndarray:
 
 
 def inverse(T: np.ndarray) -> np.ndarray:
-    """Inverse of a rigid transform: ``inverse(T_a_b) = T_b_a``."""
-    R = T[:3, :3]
-    return make_pose(R.T, -R.T @ T[:3, 3])
+    """Inverse of a rigid transform: ``inverse(T_a_b) = T_b_a``.
+
+    In scalar arithmetic: it is on the path of every residual, where numpy's per-call overhead
+    would be most of its time.
+    """
+    (r00, r01, r02, p0), (r10, r11, r12, p1), (r20, r21, r22, p2) = (
+        np.asarray(T, dtype=float)[:3, :4].tolist())
+    return np.array([[r00, r10, r20, -(r00 * p0 + r10 * p1 + r20 * p2)],
+                     [r01, r11, r21, -(r01 * p0 + r11 * p1 + r21 * p2)],
+                     [r02, r12, r22, -(r02 * p0 + r12 * p1 + r22 * p2)],
+                     [0.0, 0.0, 0.0, 1.0]])
 
 
 def rotation_angle(R: np.ndarray) -> float:
@@ -194,10 +203,20 @@ def log(T: np.ndarray) -> np.ndarray:
     the axis is read from ``R + R^T``, the kernel itself).
     """
     T = np.asarray(T, dtype=float)
-    (r00, r01, r02, p0), (r10, r11, r12, p1), (r20, r21, r22, p2) = T.reshape(4, 4)[:3].tolist()
+    out = log_components(T.reshape(4, 4)[:3].tolist())
+    return kernels.se3_log(T.reshape(4, 4)) if out is None else np.array(out)
+
+
+def log_components(rows: list) -> tuple[float, ...] | None:
+    """:func:`log` of the top three rows ``[[r00, r01, r02, p0], ...]`` of a transform, as floats.
+
+    The scalar arithmetic every few-grasp residual shares; ``None`` near a half turn
+    (``cos < kernels.NEAR_PI``), where the caller takes :func:`estimator.kernels.se3_log`.
+    """
+    (r00, r01, r02, p0), (r10, r11, r12, p1), (r20, r21, r22, p2) = rows
     c = 0.5 * (r00 + r11 + r22 - 1.0)
     if c < kernels.NEAR_PI:
-        return kernels.se3_log(T.reshape(4, 4))
+        return None
     s0, s1, s2 = 0.5 * (r21 - r12), 0.5 * (r02 - r20), 0.5 * (r10 - r01)
     sn = math.sqrt(s0 * s0 + s1 * s1 + s2 * s2)
     ratio = math.atan2(sn, c) / sn if sn > 0.0 else 1.0
@@ -205,8 +224,8 @@ def log(T: np.ndarray) -> np.ndarray:
     k = kernels.log_coefficient(w0 * w0 + w1 * w1 + w2 * w2)
     x0, x1, x2 = w1 * p2 - w2 * p1, w2 * p0 - w0 * p2, w0 * p1 - w1 * p0  # w x p
     y0, y1, y2 = w1 * x2 - w2 * x1, w2 * x0 - w0 * x2, w0 * x1 - w1 * x0  # w x (w x p)
-    return np.array([w0, w1, w2, p0 - 0.5 * x0 + k * y0, p1 - 0.5 * x1 + k * y1,
-                     p2 - 0.5 * x2 + k * y2])
+    return (w0, w1, w2, p0 - 0.5 * x0 + k * y0, p1 - 0.5 * x1 + k * y1,
+            p2 - 0.5 * x2 + k * y2)
 
 
 def log_derivative(xi: np.ndarray) -> np.ndarray:

@@ -28,7 +28,7 @@ import numpy as np
 
 from estimator.types import GraspObservation
 
-__all__ = ["FLIP", "resolve_symmetry"]
+__all__ = ["FLIP", "readings_agree", "resolve_symmetry"]
 
 #: ``T @ FLIP`` is the jaw frame turned 180 deg about its approach (z) axis: the same grasp.
 FLIP = np.diag([-1.0, -1.0, 1.0, 1.0])
@@ -40,7 +40,22 @@ _log = logging.getLogger(__name__)
 
 def _cos_angles(A: np.ndarray, B: np.ndarray) -> np.ndarray:
     """``cos`` of the rotation angle between each ``A[i]`` and ``B[j]``, ``(tr(A^T B) - 1) / 2``."""
-    return 0.5 * (np.einsum("aij,bij->ab", A, B) - 1.0)
+    return 0.5 * (A.reshape(len(A), 9) @ B.reshape(len(B), 9).T - 1.0)
+
+
+def readings_agree(R_ref_grasp: np.ndarray, R_grasp_object: np.ndarray) -> bool:
+    """Whether the rough object rotations of the readings are all within 90 deg of one another.
+
+    Args:
+        R_ref_grasp: ``(n, 3, 3)`` measured jaw rotations, reference frame.
+        R_grasp_object: ``(n, 3, 3)`` rotations of ``inv(T_object_grasp)``.
+
+    Then no turned reading can fit better and :func:`resolve_symmetry` changes nothing: the
+    common case, one small matrix product, which :func:`estimator.geometry.check_observations`
+    runs on its stacked arrays.
+    """
+    rough = R_ref_grasp @ R_grasp_object
+    return float(_cos_angles(rough, rough).min()) > -1e-12  # NaN: False
 
 
 def resolve_symmetry(
@@ -61,10 +76,9 @@ def resolve_symmetry(
         return obs, ()
     R_rg = np.array([o.T_ref_grasp[:3, :3] for o in obs])
     R_go = np.array([o.T_grasp_object[:3, :3] for o in obs])
-    rough = R_rg @ R_go  # rough object rotations, one per reading as given
-    cos = _cos_angles(rough, rough)
-    if np.all(cos > -1e-12):  # every pair within 90 deg: no turned reading can fit better
+    if readings_agree(R_rg, R_go):
         return obs, ()
+    rough = R_rg @ R_go  # rough object rotations, one per reading as given
     turned = R_rg @ _F3 @ R_go
     candidates = np.concatenate([rough, turned])  # index k: as given, n + k: turned
     c = _cos_angles(candidates, candidates)

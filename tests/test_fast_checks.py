@@ -1,0 +1,204 @@
+"""Issue 14, second round: the stacked checks, the per-plan cache, and the fast single-estimate
+paths against independent references (SVD Kabsch, GTSAM's Logmap and Marginals, CasADi's
+virtual machine), on random cases not used while developing."""
+
+import dataclasses
+
+import gtsam
+import numpy as np
+import pytest
+
+import estimator
+from estimator import GraspObservation, InvalidObservationError, kernels, se3
+from estimator.conditioning import scaled_covariance
+from estimator.geometry import check_observations
+from estimator.grasp_stack import grasp_stack, planned_geometry
+from estimator.plausibility import ImplausibleUnitsError, check_units
+from estimator.symmetry import FLIP, resolve_symmetry
+from planning.paper_grasps import jaw_frame, paper_grasps
+from sim.closed_form_study import random_triplet
+from sim.kinematic import KinematicConfig, simulate_grasps
+
+
+def _trial(rng, grasps, noise=True):
+    cfg = None if noise else KinematicConfig(noise_translation=0.0, noise_rotation=0.0)
+    kwargs = {} if cfg is None else {"config": cfg}
+    trial = simulate_grasps(grasps, rng, T_ref_object_placed=se3.exp(rng.normal(size=6)),
+                            **kwargs)
+    return list(trial.observations), trial.T_ref_object_true
+
+
+def _grasp_sets(rng, count):
+    """Random triplets, the paper's objects and 4-7 grasp sets, in turn."""
+    for i in range(count):
+        kind = i % 4
+        if kind == 0:
+            yield random_triplet(rng, 5.0)
+        elif kind == 1:
+            yield paper_grasps(("l_bar", "diamond_l")[i % 8 // 4])
+        else:
+            extra = [jaw_frame(rng.uniform(-0.05, 0.05, 3), rng.normal(size=3),
+                               rng.normal(size=3)) for _ in range(int(rng.integers(1, 5)))]
+            yield np.concatenate([random_triplet(rng, 10.0), np.array(extra)])
+
+
+def _reference_exact(obs):
+    """Kabsch by SVD (kernels.exact_pose) on arrays built here, and GTSAM's Logmap residuals."""
+    T_og = np.array([o.T_object_grasp for o in obs])
+    T_rg = np.array([o.T_ref_grasp for o in obs])
+    T = kernels.exact_pose(T_og[:, :3, 1], T_rg[:, :3, 1], T_og[:, :3, 3], T_rg[:, :3, 3],
+                           np.array([o.sigma_rotation for o in obs]),
+                           np.array([o.sigma_translation for o in obs]))
+    r = np.array([o.sqrt_information * gtsam.Pose3.Logmap(gtsam.Pose3(
+        np.linalg.inv(T @ o.T_object_grasp) @ o.T_ref_grasp))[[0, 2, 4]] for o in obs])
+    return T, r
+
+
+def test_fast_exact_equals_an_independent_reference_on_random_cases():
+    rng = np.random.default_rng(2014)
+    for grasps in _grasp_sets(rng, 120):
+        obs, _ = _trial(rng, grasps)
+        est = estimator.estimate_exact(obs)
+        T_ref, r_ref = _reference_exact(obs)
+        np.testing.assert_allclose(est.T_ref_object, T_ref, atol=1e-12)
+        # Whitened residuals resolve eps * |p| / sigma (~1e-12): compared at that resolution.
+        np.testing.assert_allclose(est.residuals, r_ref, atol=1e-10)
+
+
+def test_fast_paths_are_exact_on_noise_free_data():
+    rng = np.random.default_rng(2015)
+    for grasps in _grasp_sets(rng, 40):
+        obs, T_true = _trial(rng, grasps, noise=False)
+        for method in ("exact", "gtsam", "casadi"):
+            est = estimator.estimate(obs, method=method)
+            np.testing.assert_allclose(est.T_ref_object, T_true, atol=1e-12)
+            np.testing.assert_allclose(est.residuals, 0.0, atol=1e-7)
+
+
+def test_gtsam_gauss_newton_path_equals_lm_and_its_covariance_equals_marginals():
+    rng = np.random.default_rng(2016)
+    for grasps in _grasp_sets(rng, 24):
+        obs, _ = _trial(rng, grasps)
+        fast = estimator.estimate_gtsam(obs)  # Gauss-Newton from the exact start
+        T0 = estimator.estimate_exact(obs).T_ref_object
+        lm = estimator.estimate_gtsam(obs, initial=T0)  # initial given: Levenberg-Marquardt
+        np.testing.assert_allclose(fast.T_ref_object, lm.T_ref_object, atol=1e-12)
+        # The marginal computed by GTSAM itself on a graph built here.
+        graph = gtsam.NonlinearFactorGraph()
+        for o in obs:
+            graph.add(gtsam.CustomFactor(
+                gtsam.noiseModel.Unit.Create(3), [0],
+                lambda _, v, H, o=o: _custom_error(v, H, o)))
+        values = gtsam.Values()
+        values.insert(0, gtsam.Pose3(fast.T_ref_object))
+        marginal = gtsam.Marginals(graph, values).marginalCovariance(0)
+        np.testing.assert_allclose(fast.covariance, marginal, rtol=1e-9,
+                                   atol=1e-12 * np.abs(marginal).max())
+
+
+def _custom_error(values, H, obs):
+    T = values.atPose3(0).matrix()
+    r, J = estimator.grasp_residual(T, obs, jacobian=True)
+    if H is not None:
+        H[0] = J
+    return r
+
+
+def test_normal_equation_covariance_equals_the_qr_one_on_well_conditioned_plans():
+    rng = np.random.default_rng(2017)
+    for grasps in _grasp_sets(rng, 40):
+        obs = check_observations(_trial(rng, grasps)[0])
+        plan = grasp_stack(obs).plan
+        T = estimator.estimate_exact(obs).T_ref_object
+        _, J = kernels.pinned_residuals(T, plan.T_grasp_object, grasp_stack(obs).T_ref_grasp,
+                                        plan.sqrt_information, jacobian=True)
+        J = J.reshape(-1, 6)
+        qr = scaled_covariance(J)
+        if plan.well_conditioned:
+            np.testing.assert_allclose(scaled_covariance(J, normal_equations=True), qr,
+                                       atol=1e-12 * np.abs(qr).max())
+
+
+def test_compiled_casadi_solve_equals_the_virtual_machine():
+    from estimator import casadi_backend, casadi_compile
+
+    native = casadi_compile.wait_compiled(casadi_backend.solve_function(3), timeout=600)
+    if native is None:
+        pytest.skip("no C compiler: the virtual machine is the only evaluation")
+    rng = np.random.default_rng(2018)
+    vm = casadi_backend.solve_function(3)
+    for _ in range(20):
+        obs = check_observations(_trial(rng, random_triplet(rng, 10.0))[0])
+        st = grasp_stack(obs)
+        args = [np.hstack(list(st.plan.T_object_grasp)), np.hstack(list(st.T_ref_grasp)),
+                st.plan.sqrt_information.T]
+        for a, b in zip(vm(*args), native(*args), strict=True):
+            np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+
+
+# --- the checks on stacked arrays and the plan cache -----------------------------------------
+
+def test_the_plan_cache_is_keyed_by_content_never_by_object():
+    rng = np.random.default_rng(2019)
+    obs, _ = _trial(rng, paper_grasps("l_bar"))
+    copy = [GraspObservation(np.array(o.T_object_grasp), np.array(o.T_ref_grasp),
+                             sigma_translation=o.sigma_translation,
+                             sigma_rotation=o.sigma_rotation) for o in obs]
+    assert planned_geometry(obs) is planned_geometry(copy)
+    other_sigma = [dataclasses.replace(o, sigma_translation=o.sigma_translation * 2) for o in obs]
+    assert planned_geometry(other_sigma) is not planned_geometry(obs)
+    moved = [dataclasses.replace(obs[0], T_object_grasp=obs[0].T_object_grasp
+                                 @ se3.exp([0, 0, 0, 1e-9, 0, 0])), *obs[1:]]
+    assert planned_geometry(moved) is not planned_geometry(obs)
+    # The measured poses are never cached: the stack of each check is its own.
+    a, b = check_observations(obs), check_observations(copy)
+    assert a.stack.T_ref_grasp is not b.stack.T_ref_grasp
+    np.testing.assert_array_equal(a.stack.T_ref_grasp, b.stack.T_ref_grasp)
+    assert not a.stack.T_ref_grasp.flags.writeable
+
+
+def test_a_failing_plan_raises_every_time():
+    rng = np.random.default_rng(2020)
+    obs, _ = _trial(rng, paper_grasps("l_bar"))
+    bad = [dataclasses.replace(o, sigma_translation=1e-12) for o in obs]
+    for _ in range(2):
+        with pytest.raises(InvalidObservationError, match="sigma_translation"):
+            estimator.estimate_exact(bad)
+    G = paper_grasps("l_bar")
+    parallel = [GraspObservation(T, T) for T in (G[0], G[0], G[1])]
+    for _ in range(2):
+        for method in ("exact", "gtsam", "casadi"):
+            with pytest.raises(estimator.DegenerateGraspsError):
+                estimator.estimate(parallel, method=method)
+
+
+def test_stacked_unit_check_decides_as_the_per_grasp_check():
+    rng = np.random.default_rng(2021)
+    for scale in (1e-3, 1e-2, 0.1, 0.5, 1.0, 2.0, 10.0, 1e3):
+        obs, _ = _trial(rng, paper_grasps("diamond_l"))
+        scaled = [dataclasses.replace(o, T_ref_grasp=se3.make_pose(
+            o.T_ref_grasp[:3, :3], o.T_ref_grasp[:3, 3] * scale)) for o in obs]
+        try:
+            check_units(scaled)
+        except ImplausibleUnitsError as exc:
+            with pytest.raises(ImplausibleUnitsError) as fast:
+                check_observations(scaled)
+            assert str(fast.value) == str(exc)
+        else:
+            check_observations(scaled)
+
+
+def test_stacked_symmetry_check_turns_the_same_readings_as_the_full_resolution():
+    rng = np.random.default_rng(2022)
+    for grasps in _grasp_sets(rng, 40):
+        obs, _ = _trial(rng, grasps)
+        turned = [dataclasses.replace(o, T_ref_grasp=o.T_ref_grasp @ FLIP)
+                  if rng.random() < 0.3 else o for o in obs]
+        expected = resolve_symmetry(turned)[0]
+        checked = check_observations(turned)
+        for a, b in zip(checked, expected, strict=True):
+            np.testing.assert_array_equal(a.T_ref_grasp, b.T_ref_grasp)
+        np.testing.assert_array_equal(checked.stack.T_ref_grasp,
+                                      np.array([o.T_ref_grasp for o in expected]))
+        np.testing.assert_allclose(estimator.estimate_exact(turned).T_ref_object,
+                                   estimator.estimate_exact(obs).T_ref_object, atol=1e-12)
