@@ -25,6 +25,7 @@ from estimator import kernels
 from estimator.conditioning import scaled_covariance, scaled_gauss_newton_step
 from estimator.errors import InvalidObservationError, InvalidOptionError, check_number
 from estimator.geometry import MIN_AXIS_ANGLE_DEG, check_observations, check_spanning
+from estimator.grasp_stack import grasp_stack
 from estimator.types import DEFAULT_SIGMA_ROTATION, DEFAULT_SIGMA_TRANSLATION, GraspObservation
 
 __all__ = ["BatchEstimate", "estimate_batch", "estimate_batch_arrays"]
@@ -72,19 +73,23 @@ def _stack(
             f"every trial of a batch needs the same number of grasps: trial 0 has {n}, "
             f"trials {bad[:5]} have {[len(obs[i]) for i in bad[:5]]}"
         )
-    flat = [o for t in obs for o in t]
-    B = len(obs)
-    T_og = np.array([o.T_object_grasp for o in flat]).reshape(B, n, 4, 4)
-    T_rg = np.array([o.T_ref_grasp for o in flat]).reshape(B, n, 4, 4)
-    sig = np.array([(o.sigma_rotation, o.sigma_translation) for o in flat]).reshape(B, n, 2)
-    # Observability and spanning depend on the planned grasps (and sigmas) only: check each
-    # distinct set once, with the messages of the single-trial methods.
-    seen: set[bytes] = set()
-    for b in range(B):
-        key = T_og[b].tobytes() + sig[b].tobytes()
-        if key not in seen:
-            seen.add(key)
-            check_spanning(obs[b], min_angle_deg=min_angle_deg)
+    # The stacks the checks made: the measured poses of each trial, the plan of each trial
+    # (one object per distinct plan, estimator.grasp_stack).
+    stacks = [grasp_stack(t) for t in obs]
+    T_rg = np.stack([st.T_ref_grasp for st in stacks]) if n else np.zeros((len(obs), 0, 4, 4))
+    plans = {id(st.plan): st.plan for st in stacks}
+    for plan_obs in {id(st.plan): t for st, t in zip(stacks, obs, strict=True)}.values():
+        # Spanning depends on the planned axes only: checked once per plan (and cached).
+        check_spanning(plan_obs, min_angle_deg=min_angle_deg)
+    if len(plans) == 1:
+        (plan,) = plans.values()
+        T_og = np.broadcast_to(plan.T_object_grasp, T_rg.shape)
+        sig = np.broadcast_to(np.stack([plan.sigma_rotation, plan.sigma_translation], axis=-1),
+                              (*T_rg.shape[:2], 2))
+    else:
+        T_og = np.stack([st.plan.T_object_grasp for st in stacks])
+        sig = np.stack([np.stack([st.plan.sigma_rotation, st.plan.sigma_translation], axis=-1)
+                        for st in stacks])
     return T_og, T_rg, sig
 
 

@@ -68,13 +68,7 @@ def grasp_residual(
         return w * e[_PINNED]
     J_log = se3.log_derivative(e)
     # inv(X exp(xi) T_og) T_rg = E exp(-Ad(inv(T_rg) X) xi), so d log / d xi = -Jr^-1(e) Ad(.)
-    A = obs.T_grasp_ref @ T_ref_object
-    R = A[:3, :3]
-    Ad = np.zeros((6, 6))
-    Ad[:3, :3] = R
-    Ad[3:, 3:] = R
-    Ad[3:, :3] = se3.skew(A[:3, 3]) @ R
-    H6 = -J_log @ Ad
+    H6 = -J_log @ se3.adjoint(obs.T_grasp_ref @ T_ref_object)
     return w * e[_PINNED], w[:, None] * H6[_PINNED]
 
 

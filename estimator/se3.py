@@ -234,10 +234,16 @@ def log_derivative(xi: np.ndarray) -> np.ndarray:
 
 
 def adjoint(T: np.ndarray) -> np.ndarray:
-    """``(6, 6)`` adjoint of ``T`` in ``[omega, v]`` order: ``T exp(xi) = exp(Ad xi) T``."""
-    R = T[:3, :3]
-    Ad = np.zeros((6, 6))
-    Ad[:3, :3] = R
-    Ad[3:, 3:] = R
-    Ad[3:, :3] = skew(T[:3, 3]) @ R
-    return Ad
+    """``(6, 6)`` adjoint of ``T`` in ``[omega, v]`` order: ``T exp(xi) = exp(Ad xi) T``.
+
+    ``[[R, 0], [[p]x R, R]]``, in scalar arithmetic (every observation computes one).
+    """
+    (r00, r01, r02, p0), (r10, r11, r12, p1), (r20, r21, r22, p2) = (
+        np.asarray(T, dtype=float)[:3, :4].tolist())
+    # [p]x R, row by row: [p]x = [[0, -p2, p1], [p2, 0, -p0], [-p1, p0, 0]].
+    t00, t01, t02 = p1 * r20 - p2 * r10, p1 * r21 - p2 * r11, p1 * r22 - p2 * r12
+    t10, t11, t12 = p2 * r00 - p0 * r20, p2 * r01 - p0 * r21, p2 * r02 - p0 * r22
+    t20, t21, t22 = p0 * r10 - p1 * r00, p0 * r11 - p1 * r01, p0 * r12 - p1 * r02
+    return np.array([[r00, r01, r02, 0.0, 0.0, 0.0], [r10, r11, r12, 0.0, 0.0, 0.0],
+                     [r20, r21, r22, 0.0, 0.0, 0.0], [t00, t01, t02, r00, r01, r02],
+                     [t10, t11, t12, r10, r11, r12], [t20, t21, t22, r20, r21, r22]])

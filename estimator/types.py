@@ -96,9 +96,9 @@ class GraspObservation:
             raise InvalidObservationError(str(exc)) from exc
         for name in ("sigma_translation", "sigma_rotation"):
             value = getattr(self, name)
-            ok = isinstance(value, int | float | np.floating | np.integer) and not isinstance(
-                value, bool
-            )
+            ok = type(value) is float or (
+                isinstance(value, int | float | np.floating | np.integer)
+                and not isinstance(value, bool))
             if not ok or not math.isfinite(value) or value <= 0:
                 raise InvalidObservationError(
                     f"{name} must be a positive finite number, got {value!r}"
@@ -110,9 +110,9 @@ class GraspObservation:
         object.__setattr__(self, "T_grasp_object", T_grasp_object)
         object.__setattr__(self, "T_grasp_ref", _freeze(inverse(self.T_ref_grasp)))
         object.__setattr__(self, "adjoint_grasp_object", _freeze(adjoint(T_grasp_object)))
+        w_rotation = 1.0 / self.sigma_rotation
         object.__setattr__(self, "sqrt_information", _freeze(np.array(
-            [1.0 / self.sigma_rotation, 1.0 / self.sigma_rotation, 1.0 / self.sigma_translation]
-        )))
+            [w_rotation, w_rotation, 1.0 / self.sigma_translation])))
 
     @property
     def axis_object(self) -> np.ndarray:

@@ -29,7 +29,7 @@ def _trial(rng, grasps, noise=True):
 
 
 def _grasp_sets(rng, count):
-    """Random triplets, the paper's objects and 4-7 grasp sets, in turn."""
+    """Random triplets, the paper's objects and 4-6 grasp sets (7 is test_casadi_backend's)."""
     for i in range(count):
         kind = i % 4
         if kind == 0:
@@ -38,7 +38,7 @@ def _grasp_sets(rng, count):
             yield paper_grasps(("l_bar", "diamond_l")[i % 8 // 4])
         else:
             extra = [jaw_frame(rng.uniform(-0.05, 0.05, 3), rng.normal(size=3),
-                               rng.normal(size=3)) for _ in range(int(rng.integers(1, 5)))]
+                               rng.normal(size=3)) for _ in range(int(rng.integers(1, 4)))]
             yield np.concatenate([random_triplet(rng, 10.0), np.array(extra)])
 
 

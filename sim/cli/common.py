@@ -7,6 +7,7 @@ import concurrent.futures
 import contextlib
 import multiprocessing
 import os
+import sys
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
@@ -71,11 +72,16 @@ def add_executor_arguments(p: argparse.ArgumentParser) -> None:
 
 
 @contextlib.contextmanager
-def make_executor(args: argparse.Namespace) -> Iterator[concurrent.futures.Executor | None]:
+def make_executor(
+    args: argparse.Namespace, *, fork: bool = False
+) -> Iterator[concurrent.futures.Executor | None]:
     """The executor the arguments ask for; ``None`` runs in-process.
 
     Local pools use the ``spawn`` context: a forked worker that renders can hang if the parent
-    made a GL context, and spawn behaves the same on every platform.
+    made a GL context, and spawn behaves the same on every platform. ``fork=True`` is for a
+    subcommand that neither renders nor loads MuJoCo (``compare``): on Linux its workers are
+    forked and start with the parent's modules instead of importing them again (about a
+    second per worker, a tenth of ``compare --trials 10000``).
     """
     if args.scheduler:
         try:
@@ -87,8 +93,9 @@ def make_executor(args: argparse.Namespace) -> Iterator[concurrent.futures.Execu
         with Client(args.scheduler) as client:
             yield client.get_executor()
     elif args.workers > 0:
+        method = "fork" if fork and sys.platform == "linux" else "spawn"
         with concurrent.futures.ProcessPoolExecutor(
-            args.workers, mp_context=multiprocessing.get_context("spawn")
+            args.workers, mp_context=multiprocessing.get_context(method)
         ) as pool:
             yield pool
     else:

@@ -67,7 +67,9 @@ def run(args: argparse.Namespace, out: IO[str]) -> int:
     )
     # The paper's triplet for the paper's objects, else the part's best planned triplet.
     grasps = part_triplet(part_from_args(args), np.random.default_rng(args.seed))
-    with make_executor(args) as executor, progress_bar(args.trials, "compare") as advance:
+    # No MuJoCo, no rendering: forked workers (Linux) start with this process's modules.
+    with make_executor(args, fork=True) as executor, \
+            progress_bar(args.trials, "compare") as advance:
         result = run_monte_carlo(grasps, config, executor=executor, progress=advance)
     # format_table's first line gives the trials, the noise and the bound: not repeated here.
     table = format_table(result, f"{part_name(args)}, seed {args.seed}")
