@@ -10,11 +10,17 @@ once per ``N`` and cached (:func:`stacked_function`). The solver is Levenberg–
 tangent space at the current estimate (``xi = 0``), retracting by ``T @ exp(dx)``.
 
 The fast path (no prior): one compiled ``casadi.Function`` per number of grasps
-(:func:`solve_function`) takes the exact closed form and runs three Gauss–Newton steps, then the
-residuals and Jacobian there and the size of the last step, all in one call (the covariance
-``inv(J^T J)`` is then one numpy inverse: CasADi's symbolic 6x6 solve loses three digits). From
-the exact start the third step is below ``step_tol`` (1e-12) on every trial we have seen; if it
-is not, Levenberg–Marquardt continues from there, so the answer is the same either way.
+(:func:`solve_function`) takes the exact closed form and runs three Gauss–Newton steps, then
+returns the pose, the residuals and Jacobian there, the size of the last step and the covariance
+``inv(J^T J)`` of the column-scaled normal equations, all in one call on numpy memory. That
+covariance is used when the plan's scaled information is well conditioned
+(:attr:`estimator.grasp_stack.PlannedGeometry.well_conditioned`, where it loses no digit);
+otherwise numpy's column-scaled QR computes it (unscaled, CasADi's symbolic 6x6 inverse loses
+three digits). From the exact start the third step is below ``step_tol`` (1e-12) on every trial
+we have seen; if it is not, Levenberg–Marquardt continues from there, so the answer is the same
+either way. The function is evaluated by CasADi's virtual machine until its C twin, compiled in
+the background and cached on disk, is ready (:mod:`estimator.casadi_compile`): the same
+operations in the same order, several times faster.
 """
 
 from __future__ import annotations
@@ -154,7 +160,8 @@ def solve_function(n: int, steps: int = SOLVE_STEPS) -> ca.Function:
     Inputs: ``T_og``, ``T_rg`` ``(4, 4 n)`` and ``w`` ``(3, n)`` as :func:`stacked_function`.
     Outputs: ``T`` ``(4, 4)`` after the exact closed form (in the function) and ``steps``
     Gauss–Newton steps ``T <- T exp(dx)``, ``dx = -(J^T J)^-1 J^T r``; ``r`` ``(3 n,)`` and
-    ``J`` ``(3 n, 6)`` there; ``step`` the largest component of the last ``dx`` (rad, m).
+    ``J`` ``(3 n, 6)`` there; ``step`` the largest component of the last ``dx`` (rad, m);
+    ``C`` ``(6, 6)`` ``inv(J^T J)`` from the column-scaled normal equations.
     """
     return _solve_function(stacked_function(n), n, steps)
 
@@ -205,9 +212,16 @@ def _solve_function(f: ca.Function, n: int, steps: int) -> ca.Function:
         T = ca.vertcat(ca.horzcat(T[:3, :3] @ dR, T[:3, :3] @ dp + T[:3, 3]),
                        ca.horzcat(0, 0, 0, 1))
     r, J = f(T, zero, T_og, T_rg, w)
+    # inv(J^T J) with unit columns (estimator.conditioning.scaled_covariance's normal
+    # equations): used when the plan is well conditioned, where it loses no digit.
+    A = J.T @ J
+    d = 1 / ca.sqrt(ca.diag(A))
+    D = d @ d.T
+    C = ca.inv(A * D) * D
     return ca.Function(
-        f"grasp_solve_{n}", [T_og, T_rg, w], [T, r, ca.densify(J), ca.mmax(ca.fabs(dx))],
-        ["T_og", "T_rg", "w"], ["T", "r", "J", "step"],
+        f"grasp_solve_{n}", [T_og, T_rg, w],
+        [T, r, ca.densify(J), ca.mmax(ca.fabs(dx)), 0.5 * (C + C.T)],
+        ["T_og", "T_rg", "w"], ["T", "r", "J", "step", "C"],
     )
 
 
@@ -221,7 +235,8 @@ class _Solver:
     def __init__(self, f: ca.Function, n: int) -> None:
         self._function = _solve_function(f, n, SOLVE_STEPS)
         self._in = [np.zeros(16 * n), np.zeros(16 * n), np.zeros(3 * n)]
-        self._out = [np.zeros(16), np.zeros(3 * n), np.zeros(18 * n), np.zeros(1)]
+        self._out = [np.zeros(16), np.zeros(3 * n), np.zeros(18 * n), np.zeros(1),
+                     np.zeros(36)]
         self._buffer, self._eval = self._bind(self._function)
         self._compiled = False
         self._n = n
@@ -236,7 +251,7 @@ class _Solver:
         return buffer, evaluate
 
     def __call__(self, observations: Sequence[GraspObservation]) -> tuple[np.ndarray, ...]:
-        """``(T, r, J, step)`` of the solve."""
+        """``(T, r, J, step, C)`` of the solve."""
         if not self._compiled:
             native = compiled(self._function)
             if native is not None:
@@ -253,14 +268,20 @@ class _Solver:
         self._eval()
         o = self._out
         return (o[0].reshape(4, 4, order="F").copy(), o[1].copy(),
-                o[2].reshape(3 * n, 6, order="F").copy(), float(o[3][0]))
+                o[2].reshape(3 * n, 6, order="F").copy(), float(o[3][0]),
+                o[4].reshape(6, 6).copy())
 
 
-@functools.cache
+_SOLVERS: dict[int, _Solver] = {}
+
+
 def _solver(f: ca.Function, n: int) -> _Solver:
-    # One per residual function (number of grasps) and process: the buffers are reused (not
-    # thread-safe).
-    return _Solver(f, n)
+    # One per number of grasps and process: the buffers are reused (not thread-safe). Keyed
+    # by n alone (f is stacked_function(n)): hashing a casadi.Function costs microseconds.
+    solver = _SOLVERS.get(n)
+    if solver is None:
+        solver = _SOLVERS[n] = _Solver(f, n)
+    return solver
 
 
 def _pack(observations: Sequence[GraspObservation]) -> tuple[np.ndarray, ...]:
@@ -403,10 +424,14 @@ def estimate_casadi(
     f = stacked_function(len(obs))
     if T0 is None and max_iterations < SOLVE_STEPS:
         T0 = exact_pose(obs, checked=True)
+    covariance = None
     if T0 is None:  # no prior, no initial: the compiled solve, closed form included
-        T, r, J, step = _solver(f, len(obs))(obs)
+        T, r, J, step, C = _solver(f, len(obs))(obs)
         iterations = SOLVE_STEPS
+        if grasp_stack(obs).plan.well_conditioned:  # else QR in finish_estimate
+            covariance = C
         if not step < step_tol:
+            covariance = None
             # Not converged (or a reflected polar factor): LM from the numpy closed form.
             evaluate = _Evaluator(f, obs, pr)
             T, r, J, iterations = _levenberg_marquardt(
@@ -416,4 +441,4 @@ def estimate_casadi(
         T, r, J, iterations = _levenberg_marquardt(evaluate, T0, max_iterations, step_tol)
     return finish_estimate(problem, T, method="casadi", iterations=iterations,
                            times=(t_start, t0, time.perf_counter()), confidence=confidence,
-                           rank_tol=rank_tol, linearisation=(r, J))
+                           rank_tol=rank_tol, linearisation=(r, J), covariance=covariance)

@@ -64,6 +64,12 @@ def separations(points: Sequence[Sequence[float]] | np.ndarray) -> tuple[float, 
         d = np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))
         return float(d.sum() / (n * (n - 1))), float(d.max())
     pts = points.tolist() if isinstance(points, np.ndarray) else points
+    if n == 3:  # every estimate of a triplet: the three distances written out
+        (x0, y0, z0), (x1, y1, z1), (x2, y2, z2) = pts
+        d01 = math.sqrt((x1 - x0) ** 2 + (y1 - y0) ** 2 + (z1 - z0) ** 2)
+        d02 = math.sqrt((x2 - x0) ** 2 + (y2 - y0) ** 2 + (z2 - z0) ** 2)
+        d12 = math.sqrt((x2 - x1) ** 2 + (y2 - y1) ** 2 + (z2 - z1) ** 2)
+        return 2.0 * (d01 + d02 + d12) / 6.0, max(d01, d02, d12)
     total, largest = 0.0, 0.0
     for i in range(n):
         x0, y0, z0 = pts[i]
