@@ -1,13 +1,12 @@
 """``method="casadi"``: the same maximum-likelihood problem, in CasADi symbolics.
 
-The residual of :func:`estimator.grasp_residual` is written here as a CasADi SX expression
-(``pinocchio.casadi`` is not in the PyPI wheel): SE(3) exp and log in GTSAM's conventions, with
-the small-angle branches guarded by ``if_else`` and Taylor series, so that the expression and its
-automatic derivative are exact at a zero error rotation (which is where the optimum of noise-free
-data sits). One ``casadi.Function`` per number of grasps maps ``(T_ref_object, xi, grasps)`` to the
-stacked whitened residual of ``T_ref_object @ exp(xi)`` and its Jacobian in ``xi``; it is built
-once per ``N`` and cached (:func:`stacked_function`). The solver is Levenberg–Marquardt in the
-tangent space at the current estimate (``xi = 0``), retracting by ``T @ exp(dx)``.
+The residual of :func:`estimator.grasp_residual` and the exact closed form are CasADi SX
+expressions (:mod:`estimator.casadi_expressions`). One ``casadi.Function`` per number of grasps
+maps ``(T_ref_object, xi, grasps)`` to the stacked whitened residual of ``T_ref_object @
+exp(xi)`` and its Jacobian in ``xi``; it is built once per ``N`` and cached
+(:func:`stacked_function`). The general solver (a prior, an initial pose) is
+Levenberg–Marquardt in the tangent space at the current estimate (``xi = 0``), retracting by
+``T @ exp(dx)``.
 
 The fast path (no prior): one compiled ``casadi.Function`` per number of grasps
 (:func:`solve_function`) takes the exact closed form and runs three Gauss–Newton steps, then
@@ -34,12 +33,17 @@ import numpy as np
 
 from estimator import se3
 from estimator.backends import finish_estimate
-from estimator.casadi_compile import compiled
+from estimator.casadi_expressions import (
+    StackEvaluator,
+    exact_start_expr,
+    se3_exp,
+    se3_log,
+    stacked_function,
+)
 from estimator.closed_form import exact_pose
 from estimator.diagnostics import DEFAULT_CONFIDENCE
 from estimator.errors import ConvergenceError, check_number
 from estimator.grasp_stack import grasp_stack
-from estimator.measurement import PINNED
 from estimator.observability import RANK_TOL
 from estimator.problem import PosePrior, prepare
 from estimator.types import GraspObservation, PoseEstimate
@@ -48,109 +52,6 @@ __all__ = ["estimate_casadi", "se3_exp", "se3_log", "solve_function", "stacked_f
 
 #: Gauss-Newton steps of :func:`solve_function`.
 SOLVE_STEPS = 3
-#: Newton steps of the polar decomposition in :func:`solve_function`'s exact start (quadratic
-#: convergence: enough for a condition number of 1e6 of the axes' moment matrix).
-POLAR_STEPS = 10
-
-#: Squared rotation angle (rad^2) below which the Taylor branches are used. Their truncation
-#: error there is below 1e-13 relative; the closed forms lose no precision above it.
-_SMALL = 1e-4
-
-
-def _hat(w: ca.SX) -> ca.SX:
-    return ca.vertcat(
-        ca.horzcat(0, -w[2], w[1]), ca.horzcat(w[2], 0, -w[0]), ca.horzcat(-w[1], w[0], 0)
-    )
-
-
-def se3_exp(xi: ca.SX) -> tuple[ca.SX, ca.SX]:
-    """Exponential of a body twist ``xi = [omega, v]`` as ``(R (3, 3), p (3,))`` expressions."""
-    w, v = xi[:3], xi[3:]
-    t2 = ca.dot(w, w)
-    small = t2 < _SMALL
-    t = ca.sqrt(ca.if_else(small, 1.0, t2))  # a safe angle: the untaken branch must stay finite
-    a = ca.if_else(small, 1 - t2 / 6 + t2**2 / 120, ca.sin(t) / t)
-    b = ca.if_else(small, 0.5 - t2 / 24 + t2**2 / 720, (1 - ca.cos(t)) / t**2)
-    c = ca.if_else(small, 1.0 / 6 - t2 / 120 + t2**2 / 5040, (t - ca.sin(t)) / t**3)
-    W = _hat(w)
-    W2 = W @ W
-    R = ca.SX.eye(3) + a * W + b * W2
-    V = ca.SX.eye(3) + b * W + c * W2
-    return R, V @ v
-
-
-def se3_log(R: ca.SX, p: ca.SX) -> ca.SX:
-    """Logarithm ``[omega, v]`` of the rigid transform ``(R (3, 3), p (3,))`` as an expression.
-
-    The angle is ``atan2(|s|, c)`` with ``s = vee(R - R^T) / 2``, accurate at every angle below
-    pi (``acos`` of the trace loses half the digits near zero). Near zero the series in
-    ``|s|^2`` are used, which are smooth, so derivatives stay exact at the identity.
-    """
-    s = 0.5 * ca.vertcat(R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1])
-    cos_t = 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1)
-    s2 = ca.dot(s, s)
-    small = ca.logic_and(s2 < _SMALL, cos_t > 0)
-    s2_safe = ca.if_else(small, 1.0, s2)
-    sin_t = ca.sqrt(s2_safe)
-    t = ca.atan2(sin_t, cos_t)
-    # theta / sin(theta) = asin(s)/s for a small angle.
-    ratio = ca.if_else(small, 1 + s2 / 6 + 3 * s2**2 / 40, t / sin_t)
-    w = ratio * s
-    # V^-1 = I - W/2 + k W^2, k = 1/t^2 - sin t / (2 t (1 - cos t)) = 1/12 + t^2/720 + t^4/30240.
-    one_minus_cos = ca.if_else(small, 1.0, 1 - cos_t)
-    k = ca.if_else(
-        small,
-        1.0 / 12 + s2 / 720 + s2**2 / 2016,
-        1 / t**2 - sin_t / (2 * t * one_minus_cos),
-    )
-    W = _hat(w)
-    V_inv = ca.SX.eye(3) - 0.5 * W + k * (W @ W)
-    return ca.vertcat(w, V_inv @ p)
-
-
-def _grasp_residual_expr(
-    R_ro: ca.SX, p_ro: ca.SX, T_og: ca.SX, T_rg: ca.SX, sqrt_info: ca.SX
-) -> ca.SX:
-    """Whitened pinned part of ``log(inv(T_ref_object @ T_object_grasp) @ T_ref_grasp)``."""
-    R_rp = R_ro @ T_og[:3, :3]
-    p_rp = R_ro @ T_og[:3, 3] + p_ro
-    R_e = R_rp.T @ T_rg[:3, :3]
-    p_e = R_rp.T @ (T_rg[:3, 3] - p_rp)
-    e = se3_log(R_e, p_e)
-    return sqrt_info * ca.vertcat(*(e[i] for i in PINNED))
-
-
-@functools.cache
-def stacked_function(n: int) -> ca.Function:
-    """The compiled residual and Jacobian of ``n`` grasps, built on first use for each ``n``.
-
-    Inputs: ``T`` ``(4, 4)`` the linearisation pose; ``xi`` ``(6,)`` body twist; ``T_og``
-    ``(4, 4 n)`` and ``T_rg`` ``(4, 4 n)`` the planned and measured jaw poses side by side;
-    ``w`` ``(3, n)`` the whitening weights. Outputs: ``r`` ``(3 n,)`` the whitened residuals at
-    ``T @ exp(xi)``, and ``J`` ``(3 n, 6)`` their derivative in ``xi``.
-
-    A pure cache (``functools.cache``): ``stacked_function.cache_info().misses`` counts builds.
-    """
-    T = ca.SX.sym("T", 4, 4)
-    xi = ca.SX.sym("xi", 6)
-    T_og = ca.SX.sym("T_og", 4, 4 * n)
-    T_rg = ca.SX.sym("T_rg", 4, 4 * n)
-    w = ca.SX.sym("w", 3, n)
-    dR, dp = se3_exp(xi)
-    R = T[:3, :3] @ dR
-    p = T[:3, :3] @ dp + T[:3, 3]
-    r = ca.vertcat(
-        *(
-            _grasp_residual_expr(R, p, T_og[:, 4 * k : 4 * k + 4], T_rg[:, 4 * k : 4 * k + 4],
-                                 w[:, k])
-            for k in range(n)
-        )
-    )
-    # Dense J: the zero-copy evaluation (_Evaluator) reads the outputs as dense column-major.
-    return ca.Function(
-        f"grasp_residuals_{n}", [T, xi, T_og, T_rg, w], [r, ca.densify(ca.jacobian(r, xi))],
-        ["T", "xi", "T_og", "T_rg", "w"], ["r", "J"],
-    )
 
 
 @functools.cache
@@ -166,43 +67,11 @@ def solve_function(n: int, steps: int = SOLVE_STEPS) -> ca.Function:
     return _solve_function(stacked_function(n), n, steps)
 
 
-def _exact_start_expr(T_og: ca.SX, T_rg: ca.SX, w: ca.SX, n: int) -> tuple[ca.SX, ca.SX]:
-    """The exact closed form (:func:`estimator.kernels.exact_pose`) as an expression.
-
-    The Kabsch rotation is the orthogonal polar factor of ``B = sum_k w_k b_k a_k^T`` (for
-    ``det B > 0``), by :data:`POLAR_STEPS` scaled Newton steps ``X <- (g X + X^-T / g) / 2``; an
-    unconverged or reflected one leaves a large last step (or NaN) in :func:`solve_function`,
-    and the caller starts over from the numpy closed form.
-    """
-    B = ca.SX.zeros(3, 3)
-    for k in range(n):
-        wr = w[0, k] ** 2  # 1 / sigma_rot^2
-        B += wr * (T_rg[:3, 4 * k + 1] @ T_og[:3, 4 * k + 1].T)
-    X = B
-    for _ in range(POLAR_STEPS):
-        g = ca.det(X) ** (-1.0 / 3.0)
-        X = 0.5 * (g * X + ca.inv(X).T / g)
-    R = X
-    rows, rhs, wt = [], [], []
-    for k in range(n):
-        n_k = R @ T_og[:3, 4 * k + 1]
-        rows.append(n_k.T)
-        rhs.append(ca.dot(n_k, T_rg[:3, 4 * k + 3] - R @ T_og[:3, 4 * k + 3]))
-        wt.append(w[2, k] ** 2)  # 1 / sigma_t^2
-    N, b = ca.vertcat(*rows), ca.vertcat(*rhs)
-    if n == 3:
-        p = ca.solve(N, b)
-    else:
-        Nw = N.T @ ca.diag(ca.vertcat(*wt))
-        p = ca.solve(Nw @ N, Nw @ b)
-    return R, p
-
-
 def _solve_function(f: ca.Function, n: int, steps: int) -> ca.Function:
     T_og = ca.SX.sym("T_og", 4, 4 * n)
     T_rg = ca.SX.sym("T_rg", 4, 4 * n)
     w = ca.SX.sym("w", 3, n)
-    R0, p0 = _exact_start_expr(T_og, T_rg, w, n)
+    R0, p0, _ = exact_start_expr(T_og, T_rg, w, n)
     T = ca.vertcat(ca.horzcat(R0, p0), ca.horzcat(0, 0, 0, 1))
     zero = ca.SX.zeros(6)
     for _ in range(steps):
@@ -225,63 +94,21 @@ def _solve_function(f: ca.Function, n: int, steps: int) -> ca.Function:
     )
 
 
-class _Solver:
-    """:func:`solve_function` evaluated in place on numpy memory (see :class:`_Evaluator`).
+_SOLVERS: dict[int, StackEvaluator] = {}
 
-    Evaluated by CasADi's virtual machine until the compiled twin of the function is ready
-    (:func:`estimator.casadi_compile.compiled`), then by the compiled code, on the same arrays.
+
+def _solve(f: ca.Function, observations: Sequence[GraspObservation]) -> tuple[np.ndarray, ...]:
+    """``(T, r, J, step, C)`` of :func:`solve_function` on the grasps.
+
+    ``f`` is their :func:`stacked_function`.
     """
-
-    def __init__(self, f: ca.Function, n: int) -> None:
-        self._function = _solve_function(f, n, SOLVE_STEPS)
-        self._in = [np.zeros(16 * n), np.zeros(16 * n), np.zeros(3 * n)]
-        self._out = [np.zeros(16), np.zeros(3 * n), np.zeros(18 * n), np.zeros(1),
-                     np.zeros(36)]
-        self._buffer, self._eval = self._bind(self._function)
-        self._compiled = False
-        self._n = n
-        self._plan: object = None
-
-    def _bind(self, function: ca.Function) -> tuple:
-        buffer, evaluate = function.buffer()
-        for i, a in enumerate(self._in):
-            buffer.set_arg(i, a)
-        for i, a in enumerate(self._out):
-            buffer.set_res(i, a)
-        return buffer, evaluate
-
-    def __call__(self, observations: Sequence[GraspObservation]) -> tuple[np.ndarray, ...]:
-        """``(T, r, J, step, C)`` of the solve."""
-        if not self._compiled:
-            native = compiled(self._function)
-            if native is not None:
-                self._buffer, self._eval = self._bind(native)
-                self._compiled = True
-        # Column-major (4, 4 n) side by side is each pose's transpose, one after the other.
-        n = self._n
-        stack = grasp_stack(observations)
-        if stack.plan is not self._plan:  # the planned poses and weights: once per plan
-            self._in[0].reshape(n, 4, 4)[...] = stack.plan.T_object_grasp.transpose(0, 2, 1)
-            self._in[2].reshape(n, 3)[...] = stack.plan.sqrt_information
-            self._plan = stack.plan
-        self._in[1].reshape(n, 4, 4)[...] = stack.T_ref_grasp.transpose(0, 2, 1)
-        self._eval()
-        o = self._out
-        return (o[0].reshape(4, 4, order="F").copy(), o[1].copy(),
-                o[2].reshape(3 * n, 6, order="F").copy(), float(o[3][0]),
-                o[4].reshape(6, 6).copy())
-
-
-_SOLVERS: dict[int, _Solver] = {}
-
-
-def _solver(f: ca.Function, n: int) -> _Solver:
-    # One per number of grasps and process: the buffers are reused (not thread-safe). Keyed
-    # by n alone (f is stacked_function(n)): hashing a casadi.Function costs microseconds.
-    solver = _SOLVERS.get(n)
+    n = len(observations)
+    solver = _SOLVERS.get(n)  # one per number of grasps and process (its buffers are reused)
     if solver is None:
-        solver = _SOLVERS[n] = _Solver(f, n)
-    return solver
+        solver = _SOLVERS[n] = StackEvaluator(_solve_function(f, n, SOLVE_STEPS), n)
+    T, r, J, step, C = solver(observations)
+    return (T.reshape(4, 4, order="F").copy(), r.copy(), J.reshape(3 * n, 6, order="F").copy(),
+            float(step[0]), C.reshape(6, 6).copy())
 
 
 def _pack(observations: Sequence[GraspObservation]) -> tuple[np.ndarray, ...]:
@@ -426,7 +253,7 @@ def estimate_casadi(
         T0 = exact_pose(obs, checked=True)
     covariance = None
     if T0 is None:  # no prior, no initial: the compiled solve, closed form included
-        T, r, J, step, C = _solver(f, len(obs))(obs)
+        T, r, J, step, C = _solve(f, obs)
         iterations = SOLVE_STEPS
         if grasp_stack(obs).plan.well_conditioned:  # else QR in finish_estimate
             covariance = C

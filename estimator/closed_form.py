@@ -45,8 +45,37 @@ def estimate_exact(
         DegenerateGraspsError: Fewer than three grasps, or axes that do not span 3-D.
     """
     observations = check_observations(observations)  # issue 11: also the jaw symmetry
-    T = exact_pose(observations, min_angle_deg=min_angle_deg)
+    check_spanning(observations, min_angle_deg=min_angle_deg)
+    compiled = _compiled_exact(observations)
+    if compiled is not None:
+        return PoseEstimate(compiled[0], "exact", compiled[1])
+    T = exact_pose(observations, min_angle_deg=min_angle_deg, checked=True)
     return PoseEstimate(T, "exact", stacked_residuals(T, observations))
+
+
+#: Largest number of grasps for which the closed form evaluates the CasADi function.
+_COMPILED_MAX = 8
+
+
+def _compiled_exact(
+    observations: Sequence[GraspObservation],
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """``(T (4, 4), residuals (n, 3))`` of the closed form as one CasADi function, or ``None``.
+
+    :func:`estimator.casadi_expressions.exact_function`, compiled to C when a compiler is
+    found: a few µs instead of tens in Python. ``None`` above :data:`_COMPILED_MAX` grasps
+    (numpy is as fast there) and for a reflected or unconverged polar start (NaN, or a last
+    change above 1e-9), which the numpy closed form then handles.
+    """
+    n = len(observations)
+    if not 3 <= n <= _COMPILED_MAX:
+        return None
+    from estimator.casadi_expressions import exact_evaluator  # CasADi on first use
+
+    T, r, change = exact_evaluator(n)(observations)
+    if not change[0] < _POLAR_DONE:  # NaN too
+        return None
+    return T.reshape(4, 4, order="F").copy(), r.reshape(n, 3).copy()
 
 
 def exact_pose(
@@ -62,6 +91,9 @@ def exact_pose(
     """
     if not checked:
         check_spanning(observations, min_angle_deg=min_angle_deg)
+    compiled = _compiled_exact(observations)
+    if compiled is not None:
+        return compiled[0]
     if len(observations) == 3:
         T = _exact_pose_three(observations)
         if T is not None:
