@@ -62,12 +62,14 @@ def scaled_covariance(J: np.ndarray, *, normal_equations: bool = False) -> np.nd
             normal matrix instead of a QR factor, which squares that condition number (below
             1e3: an error below 1e-13 relative) at a third of the cost.
     """
-    D = _column_scale(J)
-    Js = J * D[..., None, :]
     if normal_equations:
-        C = np.linalg.inv(np.swapaxes(Js, -1, -2) @ Js)
+        # The column norms are the square roots of the normal matrix's diagonal.
+        A = np.swapaxes(J, -1, -2) @ J
+        d = 1.0 / np.sqrt(np.diagonal(A, axis1=-2, axis2=-1))
+        DD = d[..., :, None] * d[..., None, :]
+        C = np.linalg.inv(A * DD) * DD
     else:
-        R_inv = np.linalg.inv(np.linalg.qr(Js, mode="r"))
-        C = R_inv @ np.swapaxes(R_inv, -1, -2)
-    C = C * D[..., :, None] * D[..., None, :]
+        D = _column_scale(J)
+        R_inv = np.linalg.inv(np.linalg.qr(J * D[..., None, :], mode="r"))
+        C = (R_inv @ np.swapaxes(R_inv, -1, -2)) * D[..., :, None] * D[..., None, :]
     return 0.5 * (C + np.swapaxes(C, -1, -2))

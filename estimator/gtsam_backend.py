@@ -25,6 +25,7 @@ it to machine precision, so both formulations give the same estimate to rounding
 from __future__ import annotations
 
 import functools
+import math
 import time
 from collections.abc import Sequence
 
@@ -82,6 +83,9 @@ def _mestimator(robust: str, k: float) -> gtsam.noiseModel.mEstimator.Base:
 GRASP_FACTORS = ("pose3", "custom")
 
 
+#: ``scales`` of :func:`_pose3_factors` for unweighted least squares (all ones).
+_UNIT_SCALES = np.ones(0)
+
 #: Noise models by their square-root information: a plan's grasps come back trial after trial.
 _NOISE_MODELS: dict[bytes, gtsam.noiseModel.Gaussian] = {}
 _NOISE_MODELS_MAX = 4096
@@ -112,8 +116,11 @@ def _pose3_factors(
     caller has it: its rows ``3k:3k+3`` are the square-root information.
     """
     n = len(observations)
+    if scales is _UNIT_SCALES:
+        scales = np.ones(n)
     stack = getattr(observations, "stack", None)
-    plain = stack is not None and mestimator is None and bool(np.all(scales == 1.0))
+    plain = stack is not None and mestimator is None and (
+        scales is _UNIT_SCALES or bool(np.all(scales == 1.0)))
     models = stack.plan.memo.get("gtsam noise") if plain else None
     if models is None:
         if J0 is None:
@@ -149,6 +156,13 @@ def _graph(
     ``J0``: the grasps' information Jacobian, if the caller has it (``"pose3"`` reuses it).
     """
     graph = gtsam.NonlinearFactorGraph()
+    if weights is None and robust is None and factors == "pose3":
+        # Plain least squares, every grasp (each estimate): no weights to apply.
+        for f in _pose3_factors(observations, _UNIT_SCALES, None, J0):
+            graph.add(f)
+        if prior is not None:
+            graph.add(_prior_factor(prior))
+        return graph
     m = None if robust is None else _mestimator(robust, threshold)
     w = np.ones(len(observations)) if weights is None else np.asarray(weights, dtype=float)
     keep = np.flatnonzero(w > 0.0)
@@ -167,14 +181,13 @@ def _graph(
             graph.add(gtsam.CustomFactor(noise, [_KEY],
                                          _GraspFactorError(observations[k], np.sqrt(w[k]))))
     if prior is not None:
-        graph.add(
-            gtsam.PriorFactorPose3(
-                _KEY,
-                gtsam.Pose3(prior.T_ref_object),
-                gtsam.noiseModel.Gaussian.Covariance(prior.covariance),
-            )
-        )
+        graph.add(_prior_factor(prior))
     return graph
+
+
+def _prior_factor(prior: PosePrior) -> gtsam.PriorFactorPose3:
+    return gtsam.PriorFactorPose3(_KEY, gtsam.Pose3(prior.T_ref_object),
+                                  gtsam.noiseModel.Gaussian.Covariance(prior.covariance))
 
 
 def _linearised(
@@ -287,7 +300,8 @@ def _scaled_step(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values) -> gts
     For the problems GTSAM's elimination calls indeterminate although they are well posed
     (observability is checked before): sigmas of very different sizes.
     """
-    A, b = graph.linearize(values).jacobian()
+    Ab = graph.linearize(values).augmentedJacobian()
+    A, b = Ab[:, :6], Ab[:, 6]
     delta = gtsam.VectorValues()
     delta.insert(_KEY, scaled_gauss_newton_step(A, -b))
     return delta
@@ -435,7 +449,8 @@ def estimate_gtsam(
     # The graph linearised at the solution: its whitened Jacobian is the information of the one
     # variable, whose inverse is GTSAM's marginal covariance (gtsam.Marginals); b is minus the
     # whitened error, so the grasp residuals are its first rows per factor.
-    A, b = graph.linearize(values).jacobian()
+    Ab = graph.linearize(values).augmentedJacobian()
+    A, b = Ab[:, :6], Ab[:, 6]
     residuals = None
     if robust is None:
         rows = 6 if fac == "pose3" else 3  # a PriorFactorPose3 has three zero rows
@@ -463,11 +478,18 @@ _ROUNDING_STEP = 1e-8
 
 
 def _step(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values) -> gtsam.VectorValues:
-    """The Gauss-Newton step of ``graph`` at ``values``, by GTSAM's elimination."""
+    """The Gauss-Newton step of ``graph`` at ``values``, by GTSAM's dense solve.
+
+    One variable: ``optimizeDensely`` solves the same linear system as the elimination of
+    ``optimize`` at half its cost.
+    """
     try:
-        return graph.linearize(values).optimize()
+        delta = graph.linearize(values).optimizeDensely()
     except RuntimeError:
         return _scaled_step(graph, values)  # issue 11: badly scaled, well posed
+    if not math.isfinite(sum(delta.at(_KEY).tolist())):  # a singular dense system
+        return _scaled_step(graph, values)
+    return delta
 
 
 def _gauss_newton(
@@ -485,9 +507,10 @@ def _gauss_newton(
         delta = _step(graph, values)
         values = values.retract(delta)
         dx = delta.at(_KEY)
-        if float(np.max(np.abs(dx))) < STEP_TOL:
+        largest = max(map(abs, dx.tolist()))
+        if largest < STEP_TOL:
             return values, it, dx
-        if float(np.max(np.abs(dx))) > _ROUNDING_STEP:  # below: a decrease under rounding
+        if largest > _ROUNDING_STEP:  # below: a decrease under rounding
             new_cost = graph.error(values)
             if not new_cost <= cost:
                 return None
