@@ -24,7 +24,7 @@ import numpy as np
 from estimator import kernels
 from estimator.conditioning import scaled_covariance, scaled_gauss_newton_step
 from estimator.errors import InvalidObservationError, InvalidOptionError, check_number
-from estimator.geometry import MIN_AXIS_ANGLE_DEG, check_observations, check_spanning
+from estimator.geometry import MIN_AXIS_ANGLE_DEG, check_spanning, check_trials
 from estimator.grasp_stack import grasp_stack
 from estimator.types import DEFAULT_SIGMA_ROTATION, DEFAULT_SIGMA_TRANSLATION, GraspObservation
 
@@ -65,7 +65,7 @@ def _stack(
         raise InvalidObservationError("estimate_batch needs at least one trial")
     # Every trial through the single-trial checks: sigma ranges, unit plausibility and turned
     # jaw readings (estimator.symmetry) must be what the single-trial methods see.
-    obs = [check_observations(t) for t in trials]
+    obs = check_trials(trials)
     n = len(obs[0])
     bad = [i for i, t in enumerate(obs) if len(t) != n]
     if bad:

@@ -10,11 +10,17 @@ import numpy as np
 
 from estimator.errors import DegenerateGraspsError, InvalidObservationError, check_number
 from estimator.grasp_stack import GraspStack, planned_geometry, stack_measured
-from estimator.plausibility import check_separations, separations
-from estimator.symmetry import readings_agree, resolve_symmetry
+from estimator.plausibility import check_separations, maybe_implausible, separations
+from estimator.symmetry import maybe_turned, readings_agree, resolve_symmetry
 from estimator.types import GraspObservation
 
-__all__ = ["axis_angle_deg", "check_observations", "check_spanning", "spanning_margin_deg"]
+__all__ = [
+    "axis_angle_deg",
+    "check_observations",
+    "check_spanning",
+    "check_trials",
+    "spanning_margin_deg",
+]
 
 #: Default smallest angle (deg) between two jaw axes, and of any axis out of the plane of the
 #: others, below which a set of grasps is rejected as degenerate.
@@ -81,6 +87,51 @@ def check_observations(observations: object) -> list[GraspObservation]:
             T_rg = stack_measured(obs)
     out = _CheckedObservations(obs)
     out.stack = GraspStack(plan, T_rg)
+    return out
+
+
+def check_trials(trials: Sequence[object]) -> list[list[GraspObservation]]:
+    """:func:`check_observations` of many trials, the stacked checks run on all trials at once.
+
+    Trials that share a plan (the Monte Carlo case) have their measured poses stacked in one
+    array and the unit and symmetry tests run on all of them together
+    (:func:`estimator.plausibility.maybe_implausible`, :func:`estimator.symmetry.maybe_turned`);
+    a trial they flag takes the single-trial checks, which decide and name the error.
+
+    Raises:
+        As :func:`check_observations`, for the first trial that fails a check (the sigma
+        and type checks in trial order, then the unit checks).
+    """
+    out: list = [None] * len(trials)
+    groups: dict[int, tuple[object, list[int], list[list[GraspObservation]]]] = {}
+    for b, t in enumerate(trials):
+        if type(t) is _CheckedObservations or isinstance(t, GraspObservation):
+            out[b] = check_observations(t)
+            continue
+        try:
+            obs = list(t)  # type: ignore[call-overload]
+        except TypeError:
+            out[b] = check_observations(t)  # raises the named error
+            continue
+        for o in obs:
+            if type(o) is not GraspObservation and not isinstance(o, GraspObservation):
+                check_observations(obs)  # raises the named error
+        plan = planned_geometry(obs)
+        group = groups.setdefault(id(plan), (plan, [], []))
+        group[1].append(b)
+        group[2].append(obs)
+    for plan, index, lists in groups.values():
+        n = plan.n
+        T_rg = np.array([[o.T_ref_grasp for o in obs] for obs in lists]).reshape(
+            len(lists), n, 4, 4)
+        units = maybe_implausible(plan.separation, T_rg[:, :, :3, 3])
+        turned = maybe_turned(T_rg[:, :, :3, :3], plan.R_grasp_object) if n >= 2 else units
+        for i in np.flatnonzero(units | turned).tolist():
+            out[index[i]] = check_observations(lists[i])  # decides, names the error
+        for i, (b, obs) in enumerate(zip(index, lists, strict=True)):
+            if out[b] is None:
+                checked = out[b] = _CheckedObservations(obs)
+                checked.stack = GraspStack(plan, T_rg[i])
     return out
 
 

@@ -30,6 +30,7 @@ __all__ = [
     "check_separations",
     "check_sigmas",
     "check_units",
+    "maybe_implausible",
     "separations",
 ]
 
@@ -79,6 +80,29 @@ def separations(points: Sequence[Sequence[float]] | np.ndarray) -> tuple[float, 
             total += d
             largest = max(largest, d)
     return 2.0 * total / (n * (n - 1)), largest
+
+
+def maybe_implausible(planned: tuple[float, float], points: np.ndarray) -> np.ndarray:
+    """``(B,)`` bool: which of ``B`` measured point sets :func:`check_separations` might reject.
+
+    The many-trial form of the unit check (:func:`estimator.geometry.check_trials`): the
+    separations of every set at once, compared with the thresholds widened by 1e-9 relative,
+    so that a set near a threshold is flagged and decided by :func:`check_separations` itself.
+
+    Args:
+        planned: The planned ``(mean, largest)`` separation.
+        points: ``(B, n, 3)`` measured jaw centres, m.
+    """
+    B, n = points.shape[:2]
+    if n < 2:
+        return np.zeros(B, dtype=bool)
+    diff = points[:, :, None, :] - points[:, None, :, :]
+    meas = np.sqrt(np.einsum("bijk,bijk->bij", diff, diff)).sum(axis=(1, 2)) / (n * (n - 1))
+    plan, plan_max = planned
+    margin = 1.0 + 1e-9
+    return ((np.abs(meas - plan) * margin > _SLACK)
+            & (np.maximum(meas, plan) * margin > _RATIO * np.minimum(meas, plan))
+            | (plan_max * margin > MAX_SPAN))
 
 
 def _unit_pair(ratio: float) -> str:

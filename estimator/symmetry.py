@@ -28,7 +28,7 @@ import numpy as np
 
 from estimator.types import GraspObservation
 
-__all__ = ["FLIP", "readings_agree", "resolve_symmetry"]
+__all__ = ["FLIP", "maybe_turned", "readings_agree", "resolve_symmetry"]
 
 #: ``T @ FLIP`` is the jaw frame turned 180 deg about its approach (z) axis: the same grasp.
 FLIP = np.diag([-1.0, -1.0, 1.0, 1.0])
@@ -56,6 +56,22 @@ def readings_agree(R_ref_grasp: np.ndarray, R_grasp_object: np.ndarray) -> bool:
     """
     rough = R_ref_grasp @ R_grasp_object
     return float(_cos_angles(rough, rough).min()) > -1e-12  # NaN: False
+
+
+def maybe_turned(R_ref_grasp: np.ndarray, R_grasp_object: np.ndarray) -> np.ndarray:
+    """``(B,)`` bool: which of ``B`` reading sets :func:`readings_agree` might reject.
+
+    The many-trial form of the agreement test (:func:`estimator.geometry.check_trials`), with
+    a margin of 1e-9 so that a set near the threshold is decided by the single-set test.
+
+    Args:
+        R_ref_grasp: ``(B, n, 3, 3)`` measured jaw rotations.
+        R_grasp_object: ``(n, 3, 3)`` rotations of ``inv(T_object_grasp)``.
+    """
+    B, n = R_ref_grasp.shape[:2]
+    flat = (R_ref_grasp @ R_grasp_object).reshape(B, n, 9)
+    cos = 0.5 * (flat @ np.swapaxes(flat, 1, 2) - 1.0)
+    return ~(cos.reshape(B, -1).min(axis=1) > -1e-12 + 1e-9)
 
 
 def resolve_symmetry(
