@@ -5,12 +5,19 @@ Baseline: ``scipy.optimize.least_squares`` on the grasp residual with its analyt
 written the way a user would (GTSAM's ``Pose3.Logmap`` per grasp, as this library's residual was
 computed before issue 14, frozen here so that the baseline does not move with the library),
 parameterised by a body perturbation ``xi`` around the exact closed form, ``T = T0 @ exp(xi)``,
-Jacobian ``J_body(T) @ ExpmapDerivative(xi)``. The closed form it starts from is included in its
-time. First calls (imports, CasADi code generation) are reported separately; warm times are
-medians over repeated calls (``--trials``, 200 by default) on different simulated trials, all
-measured in one run. The optimised methods compute their covariance on every call; their
-diagnostics are computed on first access, timed separately (the ``diag µs`` column: reading
-``est.diagnostics`` once).
+Jacobian ``J_body(T) @ ExpmapDerivative(xi)``. The closed form it starts from (the library's
+``estimate_exact``) is included in its time. First calls (imports, CasADi function
+construction) are reported separately; then the benchmark waits until the CasADi functions
+that ``exact`` and ``casadi`` evaluate are compiled to C (:mod:`estimator.casadi_compile`:
+loaded from the on-disk cache if an earlier run compiled them, else compiled now, which the
+first line reports), so that warm calls run the compiled code; ``REGRASP_CASADI_COMPILE=0``
+measures CasADi's virtual machine instead. Warm times are medians over repeated calls
+(``--trials``, 200 by default), each on its own freshly simulated trial (nothing measured is
+repeated), all measured in one run. What depends only on the plan (the planned jaw poses and
+sigmas, :mod:`estimator.grasp_stack`) is cached by content from the first call on, as it is
+for any user executing a plan many times. The optimised methods compute their covariance on
+every call; their diagnostics are computed on first access, timed separately (the
+``diag µs`` column: reading ``est.diagnostics`` once).
 
 A second table splits the warm time of the optimised methods into the phases they record in
 ``est.timings`` (gtsam with both grasp-factor formulations, ``grasp_factors="pose3"``, the
@@ -37,7 +44,7 @@ import numpy as np
 from scipy.optimize import least_squares
 
 import estimator
-from estimator import se3
+from estimator import casadi_backend, casadi_compile, casadi_expressions, se3
 from planning.paper_grasps import paper_grasps
 from sim.kinematic import simulate_grasps
 
@@ -114,6 +121,17 @@ def main(argv=None):
                      .observations) for _ in range(n)]
 
     trials = simulate(args.trials + 1)
+    # First calls: the methods (imports, CasADi function construction), then the baseline,
+    # whose closed-form start is then warm.
+    first_calls = {name: time_method(estimator.METHODS[name], trials[:1])[0]
+                   for name in estimator.METHODS}
+    first_calls["scipy least_squares"] = time_method(scipy_baseline, trials[:1])[0]
+    t0 = time.perf_counter()
+    native = [casadi_compile.wait_compiled(f) is not None
+              for f in (casadi_expressions.exact_function(len(grasps)),
+                        casadi_backend.solve_function(len(grasps)))]
+    compile_s = time.perf_counter() - t0
+    # Every method's warm calls on trials 1..N; its first call was on trial 0 above.
     results = {"scipy least_squares": time_method(scipy_baseline, trials)}
     for name in estimator.METHODS:
         results[name] = time_method(estimator.METHODS[name], trials)
@@ -123,10 +141,13 @@ def main(argv=None):
     base = float(np.median(results["scipy least_squares"][1]))
     ref = results["scipy least_squares"][2]
     print(f"{args.object}, {len(grasps)} grasps, {args.trials} warm calls each (median), "
-          f"first call separately; {os.cpu_count()} cores, one process")
+          f"first call separately; {os.cpu_count()} cores, one process; CasADi functions "
+          f"{'compiled to C' if all(native) else 'in the virtual machine'} (waited "
+          f"{compile_s:.2f} s for them)")
     print(f"{'method':<20} {'first ms':>9} {'warm µs':>9} {'x scipy':>8} {'diag µs':>8} "
           f"{'|dp| to scipy m':>16}")
     for name, (first, times, est, ests) in results.items():
+        first = first_calls.get(name, first)
         warm = float(np.median(times))
         T = est if isinstance(est, np.ndarray) else est.T_ref_object
         dp = np.linalg.norm(T[:3, 3] - ref[:3, 3])

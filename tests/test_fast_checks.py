@@ -202,3 +202,27 @@ def test_stacked_symmetry_check_turns_the_same_readings_as_the_full_resolution()
                                       np.array([o.T_ref_grasp for o in expected]))
         np.testing.assert_allclose(estimator.estimate_exact(turned).T_ref_object,
                                    estimator.estimate_exact(obs).T_ref_object, atol=1e-12)
+
+
+def test_batched_checks_equal_the_single_trial_checks():
+    rng = np.random.default_rng(2023)
+    G = paper_grasps("l_bar")
+    trials = [_trial(rng, G)[0] for _ in range(30)]
+    # Turned readings in some trials: each is resolved as a single estimate resolves it.
+    for t in trials[::4]:
+        t[1] = dataclasses.replace(t[1], T_ref_grasp=t[1].T_ref_grasp @ FLIP)
+    batch = estimator.estimate_batch(trials, method="exact")
+    for i, t in enumerate(trials):
+        np.testing.assert_allclose(batch.T_ref_object[i],
+                                   estimator.estimate_exact(t).T_ref_object, atol=1e-12)
+    # A trial in millimetres among metres: the single-trial message.
+    mm = [dataclasses.replace(o, T_ref_grasp=se3.make_pose(o.T_ref_grasp[:3, :3],
+                                                           o.T_ref_grasp[:3, 3] * 1000))
+          for o in trials[5]]
+    with pytest.raises(ImplausibleUnitsError) as single:
+        estimator.estimate_exact(mm)
+    with pytest.raises(ImplausibleUnitsError) as batched:
+        estimator.estimate_batch([*trials[:7], mm, *trials[7:]])
+    assert str(batched.value) == str(single.value)
+    with pytest.raises(InvalidObservationError, match="observations\\[1\\] is a str"):
+        estimator.estimate_batch([trials[0], [trials[1][0], "grasp", trials[1][2]]])
