@@ -80,20 +80,22 @@ def _compiled_exact(
 
 def exact_pose(
     observations: Sequence[GraspObservation], *, min_angle_deg: float = 1.0,
-    checked: bool = False,
+    checked: bool = False, compiled: bool = True,
 ) -> np.ndarray:
     """The ``(4, 4)`` pose of :func:`estimate_exact` without its residuals (the optimisers' start).
 
     ``checked=True`` skips :func:`check_spanning` for a caller that has just run it.
+    ``compiled=False`` skips the CasADi function: the numpy (scalar for three grasps) closed
+    form, which differs from it in the last bits.
 
     Raises:
         DegenerateGraspsError: As :func:`estimate_exact`.
     """
     if not checked:
         check_spanning(observations, min_angle_deg=min_angle_deg)
-    compiled = _compiled_exact(observations)
-    if compiled is not None:
-        return compiled[0]
+    fast = _compiled_exact(observations) if compiled else None
+    if fast is not None:
+        return fast[0]
     if len(observations) == 3:
         T = _exact_pose_three(observations)
         if T is not None:

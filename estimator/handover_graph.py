@@ -72,7 +72,7 @@ from estimator.calibration import (
     check_calibration_options,
 )
 from estimator.chaining import MeasuredGrasp, chain_handovers
-from estimator.closed_form import estimate_exact
+from estimator.closed_form import exact_pose
 from estimator.errors import (
     ConvergenceError,
     InvalidObservationError,
@@ -81,6 +81,7 @@ from estimator.errors import (
     check_number,
     named_solver_errors,
 )
+from estimator.geometry import check_observations
 from estimator.gtsam_backend import lm_params
 from estimator.measurement import PINNED
 from estimator.observability import RANK_TOL, describe_twist, observability
@@ -262,8 +263,10 @@ def _trial_graph(
     if bias_arm is not None:
         corrected[bias_arm] = se3.inverse(T_bias0) @ bases[bias_arm]
     obs = chain_handovers(trial, corrected)  # validates poses, holders and arm names
-    X0 = estimate_exact(obs).T_ref_object if initial is None else se3.validate_pose(
-        initial, "initial")
+    # The numpy closed form, not the CasADi one: the calibration's LM stops on a relative
+    # decrease of 1e-14, which the last bits of its start decide on near-noise-free data.
+    X0 = exact_pose(check_observations(obs), compiled=False) if initial is None else (
+        se3.validate_pose(initial, "initial"))
 
     reading_noise = gtsam.noiseModel.Diagonal.Sigmas(reading_sigmas)
     graph, values, labels = gtsam.NonlinearFactorGraph(), gtsam.Values(), []
