@@ -2,7 +2,14 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
+
+# The CasADi functions are evaluated by CasADi's virtual machine in the tests (the same
+# operations as their compiled twins): a fresh CI cache would otherwise compile one C library
+# per grasp count in the background while the suite runs. test_fast_checks compiles one on
+# purpose and compares it with the virtual machine.
+os.environ.setdefault("REGRASP_CASADI_COMPILE", "0")
 
 import numpy as np
 import pytest

@@ -119,10 +119,14 @@ def test_normal_equation_covariance_equals_the_qr_one_on_well_conditioned_plans(
                                        atol=1e-12 * np.abs(qr).max())
 
 
-def test_compiled_casadi_solve_equals_the_virtual_machine():
+def test_compiled_casadi_solve_equals_the_virtual_machine(monkeypatch):
     from estimator import casadi_backend, casadi_compile
 
-    native = casadi_compile.wait_compiled(casadi_backend.solve_function(3), timeout=600)
+    # conftest switches compilation off for the suite: on here, for this one function.
+    monkeypatch.setenv("REGRASP_CASADI_COMPILE", "1")
+    f = casadi_backend.solve_function(3)
+    casadi_compile._ready.pop(f.name(), None)  # decided while switched off: decide again
+    native = casadi_compile.wait_compiled(f, timeout=600)
     if native is None:
         pytest.skip("no C compiler: the virtual machine is the only evaluation")
     rng = np.random.default_rng(2018)
