@@ -107,8 +107,8 @@ def _solve(f: ca.Function, observations: Sequence[GraspObservation]) -> tuple[np
     if solver is None:
         solver = _SOLVERS[n] = StackEvaluator(_solve_function(f, n, SOLVE_STEPS), n)
     T, r, J, step, C = solver(observations)
-    return (T.reshape(4, 4, order="F").copy(), r.copy(), J.reshape(3 * n, 6, order="F").copy(),
-            float(step[0]), C.reshape(6, 6).copy())
+    return (T.reshape(4, 4, order="F"), r, J.reshape(3 * n, 6, order="F"), float(step[0]),
+            C.reshape(6, 6))
 
 
 def _pack(observations: Sequence[GraspObservation]) -> tuple[np.ndarray, ...]:

@@ -15,6 +15,7 @@ until the function's compiled twin is ready (:mod:`estimator.casadi_compile`).
 from __future__ import annotations
 
 import functools
+import threading
 from collections.abc import Sequence
 
 import casadi as ca
@@ -186,7 +187,7 @@ class StackEvaluator:
     memory in place. The planned inputs are copied once per plan. Evaluated by CasADi's
     virtual machine until the compiled twin of the function is ready
     (:func:`estimator.casadi_compile.compiled`), then by the compiled code, on the same arrays.
-    One per function and process: not thread-safe.
+    One per function and process; a lock serialises the calls (threads share the buffers).
 
     Args:
         function: The function; its outputs are dense.
@@ -201,6 +202,7 @@ class StackEvaluator:
         self._compiled = False
         self._n = n
         self._plan: object = None
+        self._lock = threading.Lock()
 
     def _bind(self, function: ca.Function) -> tuple:
         buffer, evaluate = function.buffer()
@@ -211,22 +213,23 @@ class StackEvaluator:
         return buffer, evaluate
 
     def __call__(self, observations: Sequence[GraspObservation]) -> list[np.ndarray]:
-        """The outputs, each a dense column-major 1-D array (overwritten by the next call)."""
-        if not self._compiled:
-            native = compiled(self._function)
-            if native is not None:
-                self._buffer, self._eval = self._bind(native)
-                self._compiled = True
-        # Column-major (4, 4 n) side by side is each pose's transpose, one after the other.
-        n = self._n
+        """The outputs, each a dense column-major 1-D array (a copy: the caller's own)."""
         stack = grasp_stack(observations)
-        if stack.plan is not self._plan:  # the planned poses and weights: once per plan
-            self._in[0].reshape(n, 4, 4)[...] = stack.plan.T_object_grasp.transpose(0, 2, 1)
-            self._in[2].reshape(n, 3)[...] = stack.plan.sqrt_information
-            self._plan = stack.plan
-        self._in[1].reshape(n, 4, 4)[...] = stack.T_ref_grasp.transpose(0, 2, 1)
-        self._eval()
-        return self._out
+        n = self._n
+        with self._lock:
+            if not self._compiled:
+                native = compiled(self._function)
+                if native is not None:
+                    self._buffer, self._eval = self._bind(native)
+                    self._compiled = True
+            # Column-major (4, 4 n) side by side is each pose's transpose, one after another.
+            if stack.plan is not self._plan:  # the planned poses and weights: once per plan
+                self._in[0].reshape(n, 4, 4)[...] = stack.plan.T_object_grasp.transpose(0, 2, 1)
+                self._in[2].reshape(n, 3)[...] = stack.plan.sqrt_information
+                self._plan = stack.plan
+            self._in[1].reshape(n, 4, 4)[...] = stack.T_ref_grasp.transpose(0, 2, 1)
+            self._eval()
+            return [a.copy() for a in self._out]
 
 
 @functools.cache

@@ -75,7 +75,7 @@ def _compiled_exact(
     T, r, change = exact_evaluator(n)(observations)
     if not change[0] < _POLAR_DONE:  # NaN too
         return None
-    return T.reshape(4, 4, order="F").copy(), r.reshape(n, 3).copy()
+    return T.reshape(4, 4, order="F"), r.reshape(n, 3)
 
 
 def exact_pose(

@@ -230,3 +230,19 @@ def test_batched_checks_equal_the_single_trial_checks():
     assert str(batched.value) == str(single.value)
     with pytest.raises(InvalidObservationError, match="observations\\[1\\] is a str"):
         estimator.estimate_batch([trials[0], [trials[1][0], "grasp", trials[1][2]]])
+
+
+def test_the_shared_casadi_buffers_are_safe_across_threads():
+    from concurrent.futures import ThreadPoolExecutor
+
+    rng = np.random.default_rng(2024)
+    G = paper_grasps("diamond_l")
+    trials = [_trial(rng, G)[0] for _ in range(200)]
+    alone = [(estimator.estimate_exact(t).T_ref_object, estimator.estimate_casadi(t).covariance)
+             for t in trials]
+    with ThreadPoolExecutor(4) as pool:
+        together = list(pool.map(lambda t: (estimator.estimate_exact(t).T_ref_object,
+                                            estimator.estimate_casadi(t).covariance), trials))
+    for (Ta, Ca), (Tb, Cb) in zip(alone, together, strict=True):
+        np.testing.assert_array_equal(Ta, Tb)
+        np.testing.assert_array_equal(Ca, Cb)
