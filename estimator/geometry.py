@@ -82,7 +82,7 @@ def check_observations(observations: object) -> list[GraspObservation]:
         # estimator.plausibility.check_units and the agreement test of resolve_symmetry on the
         # stacked arrays; only a set with a turned reading takes the full resolution.
         check_separations(plan.separation, separations(T_rg[:, :3, 3]))
-        if not readings_agree(T_rg[:, :3, :3], plan.R_grasp_object):
+        if not readings_agree(T_rg, plan.R_grasp_object_padded):
             obs = resolve_symmetry(obs)[0]
             T_rg = stack_measured(obs)
     out = _CheckedObservations(obs)

@@ -36,6 +36,9 @@ class PlannedGeometry:
         T_object_grasp: ``(n, 4, 4)`` planned jaw poses, object frame, m.
         T_grasp_object: ``(n, 4, 4)`` their inverses.
         R_grasp_object: ``(n, 3, 3)`` the rotations of ``T_grasp_object``.
+        R_grasp_object_padded: ``(n, 4, 4)`` those rotations padded with zeros: ``T_ref_grasp @
+            R_grasp_object_padded`` is the rough object rotations padded with zeros
+            (:func:`estimator.symmetry.readings_agree`).
         sigma_rotation: ``(n,)`` tilt stds, rad.
         sigma_translation: ``(n,)`` offset stds, m.
         sqrt_information: ``(n, 3)`` whitening weights ``[1/sr, 1/sr, 1/st]``.
@@ -55,6 +58,7 @@ class PlannedGeometry:
 
     __slots__ = (
         "R_grasp_object",
+        "R_grasp_object_padded",
         "T_grasp_object",
         "T_object_grasp",
         "_well_conditioned",
@@ -81,6 +85,9 @@ class PlannedGeometry:
         self.T_grasp_object = frozen_array(
             [o.T_grasp_object for o in observations]).reshape(n, 4, 4)
         self.R_grasp_object = frozen_array(self.T_grasp_object[:, :3, :3])
+        padded = np.zeros((n, 4, 4))
+        padded[:, :3, :3] = self.R_grasp_object
+        self.R_grasp_object_padded = frozen_array(padded)
         self.sigma_rotation = frozen_array([o.sigma_rotation for o in observations])
         self.sigma_translation = frozen_array([o.sigma_translation for o in observations])
         self.sqrt_information = frozen_array(

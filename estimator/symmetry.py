@@ -47,15 +47,21 @@ def readings_agree(R_ref_grasp: np.ndarray, R_grasp_object: np.ndarray) -> bool:
     """Whether the rough object rotations of the readings are all within 90 deg of one another.
 
     Args:
-        R_ref_grasp: ``(n, 3, 3)`` measured jaw rotations, reference frame.
-        R_grasp_object: ``(n, 3, 3)`` rotations of ``inv(T_object_grasp)``.
+        R_ref_grasp: ``(n, 3, 3)`` measured jaw rotations, reference frame; or the ``(n, 4, 4)``
+            measured jaw poses, with ``R_grasp_object`` then padded.
+        R_grasp_object: ``(n, 3, 3)`` rotations of ``inv(T_object_grasp)``; or those
+            rotations padded with zeros to ``(n, 4, 4)``
+            (:attr:`estimator.grasp_stack.PlannedGeometry.R_grasp_object_padded`), whose
+            product with the poses is the rough rotations padded with zeros: a product of
+            contiguous arrays, what :func:`estimator.geometry.check_observations` passes.
 
     Then no turned reading can fit better and :func:`resolve_symmetry` changes nothing: the
-    common case, one small matrix product, which :func:`estimator.geometry.check_observations`
-    runs on its stacked arrays.
+    common case, one small matrix product.
     """
     rough = R_ref_grasp @ R_grasp_object
-    return float(_cos_angles(rough, rough).min()) > -1e-12  # NaN: False
+    flat = rough.reshape(len(rough), -1)
+    # cos = (tr(A^T B) - 1) / 2 is increasing in the trace: the smallest trace decides.
+    return 0.5 * (float((flat @ flat.T).min()) - 1.0) > -1e-12  # NaN: False
 
 
 def maybe_turned(R_ref_grasp: np.ndarray, R_grasp_object: np.ndarray) -> np.ndarray:
