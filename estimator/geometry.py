@@ -9,11 +9,18 @@ from collections.abc import Sequence
 import numpy as np
 
 from estimator.errors import DegenerateGraspsError, InvalidObservationError, check_number
-from estimator.plausibility import check_sigmas, check_units
-from estimator.symmetry import resolve_symmetry
+from estimator.grasp_stack import GraspStack, planned_geometry, stack_measured
+from estimator.plausibility import check_separations, maybe_implausible, separations
+from estimator.symmetry import maybe_turned, readings_agree, resolve_symmetry
 from estimator.types import GraspObservation
 
-__all__ = ["axis_angle_deg", "check_observations", "check_spanning", "spanning_margin_deg"]
+__all__ = [
+    "axis_angle_deg",
+    "check_observations",
+    "check_spanning",
+    "check_trials",
+    "spanning_margin_deg",
+]
 
 #: Default smallest angle (deg) between two jaw axes, and of any axis out of the plane of the
 #: others, below which a set of grasps is rejected as degenerate.
@@ -30,8 +37,11 @@ class _CheckedObservations(list):
     """The list :func:`check_observations` returns: passing it again skips the checks.
 
     Every estimate checks its input twice (:func:`estimator.estimate`, then the back end); the
-    list is the one made here, so it has not changed since.
+    list is the one made here, so it has not changed since. ``stack`` is its
+    :class:`estimator.grasp_stack.GraspStack`, the arrays every method then reads.
     """
+
+    stack: GraspStack | None = None
 
 
 def check_observations(observations: object) -> list[GraspObservation]:
@@ -40,6 +50,8 @@ def check_observations(observations: object) -> list[GraspObservation]:
     Raises if an item is not a :class:`GraspObservation`. A reading reported 180 deg about its
     approach axis (the same physical grasp) is replaced by the one the plan meant
     (:func:`estimator.symmetry.resolve_symmetry`), so that every method sees the same grasps.
+    The checks run on the grasps stacked once (:mod:`estimator.grasp_stack`); what depends on
+    the plan alone is computed once per plan.
 
     Raises:
         InvalidObservationError: If an item is not a :class:`GraspObservation`, or a sigma is
@@ -60,13 +72,67 @@ def check_observations(observations: object) -> list[GraspObservation]:
             f"expected a sequence of GraspObservation, got {type(observations).__name__}"
         ) from exc
     for k, o in enumerate(obs):
-        if not isinstance(o, GraspObservation):
+        if type(o) is not GraspObservation and not isinstance(o, GraspObservation):
             raise InvalidObservationError(
                 f"observations[{k}] is a {type(o).__name__}, not a GraspObservation"
             )
-    check_sigmas(obs)
-    check_units(obs)
-    return _CheckedObservations(resolve_symmetry(obs)[0])
+    plan = planned_geometry(obs)  # the sigma check, on a plan not seen before
+    T_rg = stack_measured(obs)
+    if len(obs) >= 2:
+        # estimator.plausibility.check_units and the agreement test of resolve_symmetry on the
+        # stacked arrays; only a set with a turned reading takes the full resolution.
+        check_separations(plan.separation, separations(T_rg[:, :3, 3]))
+        if not readings_agree(T_rg, plan.R_grasp_object_padded):
+            obs = resolve_symmetry(obs)[0]
+            T_rg = stack_measured(obs)
+    out = _CheckedObservations(obs)
+    out.stack = GraspStack(plan, T_rg)
+    return out
+
+
+def check_trials(trials: Sequence[object]) -> list[list[GraspObservation]]:
+    """:func:`check_observations` of many trials, the stacked checks run on all trials at once.
+
+    Trials that share a plan (the Monte Carlo case) have their measured poses stacked in one
+    array and the unit and symmetry tests run on all of them together
+    (:func:`estimator.plausibility.maybe_implausible`, :func:`estimator.symmetry.maybe_turned`);
+    a trial they flag takes the single-trial checks, which decide and name the error.
+
+    Raises:
+        As :func:`check_observations`, for the first trial that fails a check (the sigma
+        and type checks in trial order, then the unit checks).
+    """
+    out: list = [None] * len(trials)
+    groups: dict[int, tuple[object, list[int], list[list[GraspObservation]]]] = {}
+    for b, t in enumerate(trials):
+        if type(t) is _CheckedObservations or isinstance(t, GraspObservation):
+            out[b] = check_observations(t)
+            continue
+        try:
+            obs = list(t)  # type: ignore[call-overload]
+        except TypeError:
+            out[b] = check_observations(t)  # raises the named error
+            continue
+        for o in obs:
+            if type(o) is not GraspObservation and not isinstance(o, GraspObservation):
+                check_observations(obs)  # raises the named error
+        plan = planned_geometry(obs)
+        group = groups.setdefault(id(plan), (plan, [], []))
+        group[1].append(b)
+        group[2].append(obs)
+    for plan, index, lists in groups.values():
+        n = plan.n
+        T_rg = np.array([[o.T_ref_grasp for o in obs] for obs in lists]).reshape(
+            len(lists), n, 4, 4)
+        units = maybe_implausible(plan.separation, T_rg[:, :, :3, 3])
+        turned = maybe_turned(T_rg[:, :, :3, :3], plan.R_grasp_object) if n >= 2 else units
+        for i in np.flatnonzero(units | turned).tolist():
+            out[index[i]] = check_observations(lists[i])  # decides, names the error
+        for i, (b, obs) in enumerate(zip(index, lists, strict=True)):
+            if out[b] is None:
+                checked = out[b] = _CheckedObservations(obs)
+                checked.stack = GraspStack(plan, T_rg[i])
+    return out
 
 
 def _clearly_spanning(axes: np.ndarray, min_angle_deg: float) -> bool:
@@ -149,8 +215,14 @@ def check_spanning(
             f"{n} grasp(s) given: at least {min_count} with non-parallel jaw axes are needed "
             "to pin all six pose coordinates (each grasp pins 3)"
         )
+    stack = getattr(observations, "stack", None)
+    passed = ("spanning", float(min_angle_deg), min_count)
+    if stack is not None and passed in stack.plan.passed:
+        return  # the planned axes passed this test before
     axes = np.array([o.axis_object for o in observations])
     if n == 3 and _clearly_spanning(axes, min_angle_deg):
+        if stack is not None:
+            stack.plan.passed.add(passed)
         return
     if n == 3:
         # axis_angle_deg of every pair at once (this check runs before every estimate).
@@ -174,3 +246,5 @@ def check_spanning(
             f"spanning margin); best-fit plane normal to {normal.round(6).tolist()} "
             "(object frame): translation along that normal is not observable"
         )
+    if stack is not None:
+        stack.plan.passed.add(passed)
