@@ -66,13 +66,17 @@ def _build(name: str, source: str, target: Path, compiler: str) -> None:
     """Compile ``source`` to ``target`` (atomically) and publish it; log and give up on failure."""
     try:
         target.parent.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryDirectory(dir=target.parent) as tmp:
+        # Compile in the system's temporary directory, so that a process that exits mid-way
+        # leaves nothing in the cache; then copy beside the target and rename (atomic).
+        with tempfile.TemporaryDirectory(prefix="regrasp-casadi-") as tmp:
             c_file = Path(tmp) / f"{name}.c"
             c_file.write_text(source, encoding="utf-8")
             so_file = Path(tmp) / f"{name}.so"
             subprocess.run([compiler, *_FLAGS, str(c_file), "-o", str(so_file)], check=True,
                            capture_output=True, timeout=_TIMEOUT)
-            os.replace(so_file, target)
+            partial = target.with_name(f"{target.name}.{os.getpid()}.partial")
+            shutil.copyfile(so_file, partial)
+            os.replace(partial, target)
         function = ca.external(name, str(target))
     except (OSError, subprocess.SubprocessError, RuntimeError) as exc:
         _log.info("CasADi function %s not compiled (%s: %s); its virtual machine stays in use",
