@@ -43,6 +43,7 @@ from estimator.casadi_expressions import (
 from estimator.closed_form import exact_pose
 from estimator.diagnostics import DEFAULT_CONFIDENCE
 from estimator.errors import ConvergenceError, check_number
+from estimator.geometry import MIN_AXIS_ANGLE_DEG
 from estimator.grasp_stack import grasp_stack
 from estimator.observability import RANK_TOL
 from estimator.problem import PosePrior, prepare
@@ -204,7 +205,7 @@ def estimate_casadi(
     max_iterations: int = 50,
     step_tol: float = 1e-12,
     rank_tol: float = RANK_TOL,
-    min_angle_deg: float = 1.0,
+    min_angle_deg: float = MIN_AXIS_ANGLE_DEG,
 ) -> PoseEstimate:
     """Maximum-likelihood object pose by tangent-space Levenberg–Marquardt on CasADi functions.
 

@@ -10,7 +10,7 @@ import numpy as np
 
 from estimator import kernels, se3
 from estimator.errors import DegenerateGraspsError, InvalidOptionError
-from estimator.geometry import check_observations, check_spanning
+from estimator.geometry import MIN_AXIS_ANGLE_DEG, check_observations, check_spanning
 from estimator.grasp_stack import grasp_stack
 from estimator.measurement import commanded_poses, stacked_residuals
 from estimator.types import GraspObservation, PoseEstimate
@@ -19,7 +19,7 @@ __all__ = ["estimate_exact", "estimate_paper"]
 
 
 def estimate_exact(
-    observations: Sequence[GraspObservation], *, min_angle_deg: float = 1.0
+    observations: Sequence[GraspObservation], *, min_angle_deg: float = MIN_AXIS_ANGLE_DEG
 ) -> PoseEstimate:
     """Exact closed form for three or more grasps whose jaw axes span 3-D.
 
@@ -79,7 +79,7 @@ def _compiled_exact(
 
 
 def exact_pose(
-    observations: Sequence[GraspObservation], *, min_angle_deg: float = 1.0,
+    observations: Sequence[GraspObservation], *, min_angle_deg: float = MIN_AXIS_ANGLE_DEG,
     checked: bool = False, compiled: bool = True,
 ) -> np.ndarray:
     """The ``(4, 4)`` pose of :func:`estimate_exact` without its residuals (the optimisers' start).
@@ -191,7 +191,7 @@ def estimate_paper(
     observations: Sequence[GraspObservation],
     *,
     eq17: Literal["printed", "corrected"] = "printed",
-    min_angle_deg: float = 1.0,
+    min_angle_deg: float = MIN_AXIS_ANGLE_DEG,
 ) -> PoseEstimate:
     """The paper's closed form, eqs. (3)–(17), with its frames made consistent.
 

@@ -36,6 +36,7 @@ from estimator.backends import finish_estimate
 from estimator.conditioning import scaled_covariance, scaled_gauss_newton_step
 from estimator.diagnostics import DEFAULT_CONFIDENCE
 from estimator.errors import ConvergenceError, InvalidOptionError, UnobservableError
+from estimator.geometry import MIN_AXIS_ANGLE_DEG
 from estimator.measurement import PINNED, grasp_residual, stacked_residuals
 from estimator.observability import RANK_TOL, require_observable
 from estimator.problem import PosePrior, prepare
@@ -333,7 +334,7 @@ def estimate_gtsam(
     confidence: float = DEFAULT_CONFIDENCE,
     max_iterations: int = 100,
     rank_tol: float = RANK_TOL,
-    min_angle_deg: float = 1.0,
+    min_angle_deg: float = MIN_AXIS_ANGLE_DEG,
     grasp_factors: str | None = None,
 ) -> PoseEstimate:
     """Maximum-likelihood object pose by Levenberg–Marquardt on a GTSAM factor graph.
