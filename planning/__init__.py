@@ -13,9 +13,11 @@ from planning.antipodal import (
 from planning.dual_arm import ArmState, DualArmCell, ObjectCollider, yaw_pose
 from planning.errors import (
     ConfigError,
+    MeshDuplicateFacesError,
     MeshError,
     MeshNotWatertightError,
     MeshScaleError,
+    MeshSelfIntersectionError,
     MeshVolumeError,
     MeshWindingError,
     NoGraspError,
@@ -74,9 +76,11 @@ __all__ = [
     "GraspStep",
     "HandE",
     "HandoverConfig",
+    "MeshDuplicateFacesError",
     "MeshError",
     "MeshNotWatertightError",
     "MeshScaleError",
+    "MeshSelfIntersectionError",
     "MeshVolumeError",
     "MeshWindingError",
     "Motion",

@@ -10,9 +10,11 @@ from __future__ import annotations
 
 __all__ = [
     "ConfigError",
+    "MeshDuplicateFacesError",
     "MeshError",
     "MeshNotWatertightError",
     "MeshScaleError",
+    "MeshSelfIntersectionError",
     "MeshVolumeError",
     "MeshWindingError",
     "NoGraspError",
@@ -36,6 +38,18 @@ class MeshError(PlanningError, ValueError):
 
 class MeshNotWatertightError(MeshError):
     """The mesh has open (boundary) edges, so inside/outside is undefined."""
+
+
+class MeshDuplicateFacesError(MeshNotWatertightError):
+    """Faces repeat other faces' vertices: their edges are shared by four faces, not two."""
+
+
+class MeshSelfIntersectionError(MeshError):
+    """The surface passes through itself, or its shells overlap or are separate pieces.
+
+    Signed volume (and the simulated mass) is wrong for such a mesh even when it reads as
+    watertight and consistently wound.
+    """
 
 
 class MeshWindingError(MeshError):

@@ -19,12 +19,15 @@ import numpy as np
 import trimesh
 
 from planning.errors import (
+    MeshDuplicateFacesError,
     MeshError,
     MeshNotWatertightError,
     MeshScaleError,
+    MeshSelfIntersectionError,
     MeshVolumeError,
     MeshWindingError,
 )
+from planning.mesh_checks import crossing_edges, duplicated_faces, guess_unit, shell_problem
 
 __all__ = ["check_mesh", "diamond_l", "l_bar", "load_mesh"]
 
@@ -146,10 +149,15 @@ def check_mesh(
 
     Raises:
         MeshError: Empty or non-finite mesh.
-        MeshNotWatertightError: Open edges (the count is in the message).
+        MeshNotWatertightError: Open edges, or edges shared by more than two faces (the
+            counts are in the message).
+        MeshDuplicateFacesError: Faces that repeat another face.
         MeshWindingError: Inconsistently wound neighbouring faces.
         MeshVolumeError: Signed volume not positive (inverted normals).
-        MeshScaleError: Extent outside ``[min_extent, max_extent]``.
+        MeshSelfIntersectionError: Overlapping or separate shells, or a surface that passes
+            through itself (:mod:`planning.mesh_checks`): the volume would be wrong.
+        MeshScaleError: Extent outside ``[min_extent, max_extent]``; the message names the
+            likely unit (millimetres, centimetres or inches) and its ``scale=``.
     """
     if not isinstance(mesh, trimesh.Trimesh):
         raise MeshError(f"expected a trimesh.Trimesh, got {type(mesh).__name__}")
@@ -160,20 +168,27 @@ def check_mesh(
         raise MeshError(f"{bad} of {len(mesh.vertices)} vertices are not finite")
     extent = float(np.max(mesh.extents))
     if extent > max_extent:
-        raise MeshScaleError(
-            f"mesh extent {extent:.6g} exceeds {max_extent:g} m: the file is probably in "
-            f"millimetres; load it with scale=0.001"
-        )
+        unit = guess_unit(extent) or "check its unit and pass an explicit scale="
+        raise MeshScaleError(f"mesh extent {extent:.6g} exceeds {max_extent:g} m: {unit}")
     if extent < min_extent:
         raise MeshScaleError(
             f"mesh extent {extent:.6g} m is below {min_extent:g} m: check the units and pass an "
             f"explicit scale="
         )
-    open_edges = trimesh.grouping.group_rows(mesh.edges_sorted, require_count=1)
-    if len(open_edges) or not mesh.is_watertight:
+    duplicated = duplicated_faces(mesh)
+    if duplicated:
+        raise MeshDuplicateFacesError(
+            f"{duplicated} of {len(mesh.faces)} faces are duplicates of other faces (same three "
+            f"vertices); remove them (mesh.update_faces(mesh.unique_faces()))"
+        )
+    _, edge_count = np.unique(mesh.edges_sorted, axis=0, return_counts=True)
+    open_edges = int(np.count_nonzero(edge_count == 1))
+    shared = int(np.count_nonzero(edge_count > 2))
+    if open_edges or shared or not mesh.is_watertight:
         raise MeshNotWatertightError(
-            f"mesh is not watertight: {len(open_edges)} of {len(mesh.edges_unique)} edges "
-            f"belong to one face only (holes or duplicated vertices)"
+            f"mesh is not watertight: {open_edges} of {len(edge_count)} edges belong to one "
+            f"face only (holes or duplicated vertices) and {shared} to more than two "
+            f"(non-manifold)"
         )
     if not mesh.is_winding_consistent:
         raise MeshWindingError(
@@ -185,6 +200,16 @@ def check_mesh(
         raise MeshVolumeError(
             f"signed volume {volume:.6g} m^3 is not positive: the normals point inward; "
             f"invert the mesh (mesh.invert())"
+        )
+    problem = shell_problem(mesh)
+    if problem:
+        raise MeshSelfIntersectionError(problem)
+    crossing = crossing_edges(mesh) if mesh.body_count == 1 else 0
+    if crossing:
+        raise MeshSelfIntersectionError(
+            f"the surface passes through itself: {crossing} edge(s) cross a triangle of the "
+            f"mesh, so its volume ({volume * 1e6:.4g} cm^3) and mass are wrong; repair the "
+            f"surface (a boolean union of its parts)"
         )
 
 

@@ -43,6 +43,7 @@ from planning.parts import Part
 from planning.plan import RegraspPlan, UncertifiedPlanError
 from planning.ur_kinematics import URKinematics
 from sim.admittance import AdmittanceLaw, AdmittanceParams
+from sim.config_checks import check_seed
 from sim.controller import CartesianAdmittance, Gripper, JointServo, external_wrench
 from sim.episode_setup import (
     motion_of,
@@ -293,8 +294,14 @@ def run_episode(
         raised.
 
     Raises:
-        SimConfigError: On a bad ``obj``, an unknown option or a bad configuration value.
+        SimConfigError: On a bad ``obj``, ``seed`` (not a non-negative integer) or argument
+            type, an unknown option or a bad configuration value (wrong type, out of range,
+            not finite); all are checked before any planning or simulation.
+        SceneError: A bad :class:`~sim.mujoco_scene.ContactSettings` value.
     """
+    seed = check_seed(seed, SimConfigError)
+    _check_arguments(cell=cell, plan=plan, on_step=on_step, errors=errors,
+                     calibration=calibration)
     known = {f.name for f in dataclasses.fields(EpisodeConfig)}
     unknown = sorted(set(config) - known)
     if unknown:
@@ -368,6 +375,23 @@ def run_episode(
     return EpisodeResult(outcome, message, observations, T_ref_true, estimates, records, slip,
                          T_placed, T_assumed, regrasp, float(runner.data.time), wall,
                          runner.steps)
+
+
+def _check_arguments(*, cell: object, plan: object, on_step: object, errors: object,
+                     calibration: object) -> None:
+    expected = {"cell": (cell, DualArmCell), "errors": (errors, ErrorModel),
+                "calibration": (calibration, estimator.CalibrationResult)}
+    for name, (value, cls) in expected.items():
+        if value is not None and not isinstance(value, cls):
+            raise SimConfigError(f"{name} must be {cls.__name__} or None, got "
+                                 f"{type(value).__name__} {value!r:.80}")
+    if on_step is not None and not callable(on_step):
+        raise SimConfigError(f"on_step must be callable or None, got {type(on_step).__name__}")
+    if plan is not None and not (isinstance(plan, tuple) and len(plan) == 2
+                                 and isinstance(plan[0], RegraspPlan)
+                                 and np.shape(plan[1]) == (4, 4)):
+        raise SimConfigError(f"plan must be a (RegraspPlan, (4, 4) pose) pair from "
+                             f"plan_episode, got {type(plan).__name__}")
 
 
 def _execute(r: _Runner, plan: RegraspPlan, cfg: EpisodeConfig,

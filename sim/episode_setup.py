@@ -21,6 +21,7 @@ from planning.dual_arm import DualArmCell
 from planning.errors import PlanningError
 from planning.grouping import group_by_axis
 from planning.handover import plan_handover
+from planning.objects import check_mesh
 from planning.parts import Part, resolve_part
 from planning.plan import RegraspPlan
 from planning.triplets import rank_triplets
@@ -30,9 +31,17 @@ __all__ = ["motion_of", "part_of", "placement_error", "plan_episode", "unreachab
 
 
 def part_of(obj: str | trimesh.Trimesh | Part) -> Part:
-    """The registry's part for ``obj``; a bad one is a :class:`SimConfigError`."""
+    """The registry's part for ``obj``; a bad one is a :class:`SimConfigError`.
+
+    A :class:`planning.parts.Part` built by hand is checked too
+    (:func:`planning.objects.check_mesh`): an open or self-intersecting mesh is bad input
+    here, not a ``PLAN_FAILED`` episode later.
+    """
     try:
-        return resolve_part(obj)
+        part = resolve_part(obj)
+        if isinstance(obj, Part):
+            check_mesh(part.mesh)
+        return part
     except PlanningError as exc:
         raise SimConfigError(str(exc)) from exc
 

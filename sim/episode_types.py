@@ -19,6 +19,7 @@ import numpy as np
 from estimator import GraspObservation, PoseEstimate
 from planning.plan import RegraspPlan
 from planning.uncertainty import PlacementBelief
+from sim.config_checks import check_typed_fields
 from sim.errors import SimConfigError
 from sim.mujoco_scene import ContactSettings
 
@@ -129,9 +130,12 @@ class EpisodeConfig:
     ik_tolerance: float = 1e-4
 
     def __post_init__(self) -> None:
+        # Types first (ints become floats where floats are declared), so that every range
+        # check below sees every value: an integer -1 once skipped them.
+        check_typed_fields(self, SimConfigError)
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
-            if isinstance(v, float) and not (math.isfinite(v) and v >= 0):
+            if isinstance(v, float) and not v >= 0:
                 raise SimConfigError(f"EpisodeConfig.{f.name} must be finite and >= 0, got {v!r}")
         if not 0.0 <= self.min_plan_probability <= 1.0:
             raise SimConfigError(f"EpisodeConfig.min_plan_probability must be in [0, 1], got "
@@ -144,7 +148,9 @@ class EpisodeConfig:
             if v is not None and not (math.isfinite(v) and v >= 0):
                 raise SimConfigError(f"EpisodeConfig.{name} must be None or finite and >= 0, "
                                      f"got {v!r}")
-        for name in ("stiffness", "mass", "inertia", "grip_force", "joint_speed"):
+        for name in ("stiffness", "mass", "inertia", "grip_force", "joint_speed", "finger_speed",
+                     "close_timeout", "sigma_translation", "sigma_rotation", "ik_tolerance",
+                     "planner_samples", "plan_belief_samples"):
             if not getattr(self, name) > 0:
                 raise SimConfigError(f"EpisodeConfig.{name} must be > 0, got "
                                      f"{getattr(self, name)!r}")

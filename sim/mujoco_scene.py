@@ -34,6 +34,7 @@ from estimator import se3
 from planning.dual_arm import DualArmCell
 from planning.gripper import HandE
 from planning.robot_description import FINGER_JOINTS, arm_body, arm_sensors, joint_names
+from sim.config_checks import check_typed_fields
 from sim.convex import ConvexDecomposition, convex_parts
 from sim.errors import SceneError
 
@@ -51,6 +52,10 @@ __all__ = [
 _OBJECT_BITS = (1, 1 | 2)  # contype, conaffinity of object geoms
 _ROBOT_BITS = (2, 1)  # pads and hand bodies: touch the object and the table only
 _TABLE_BITS = (1, 2)
+
+
+#: MuJoCo's integrators (``mjtIntegrator``), as the MJCF ``integrator`` attribute spells them.
+_INTEGRATORS = ("Euler", "RK4", "implicit", "implicitfast")
 
 
 @dataclass(frozen=True)
@@ -93,6 +98,7 @@ class ContactSettings:
     object_decomposition: str = "auto"
 
     def __post_init__(self) -> None:
+        check_typed_fields(self, SceneError)
         if not (0 < self.timestep <= 0.01):
             raise SceneError(f"timestep must be in (0, 0.01] s, got {self.timestep!r}")
         if self.cone not in ("elliptic", "pyramidal"):
@@ -109,6 +115,17 @@ class ContactSettings:
                 f"friction must be >= 0 and density > 0, got {self.friction!r}, "
                 f"{self.object_density!r}"
             )
+        if self.object_decomposition not in ("auto", "exact", "coacd"):
+            raise SceneError(f"object_decomposition must be 'auto', 'exact' or 'coacd', got "
+                             f"{self.object_decomposition!r}")
+        if self.integrator not in _INTEGRATORS:
+            raise SceneError(f"integrator must be one of {_INTEGRATORS}, got {self.integrator!r}")
+        if self.solver_iterations < 1 or min(self.object_friction) < 0:
+            raise SceneError(f"need solver_iterations >= 1 and object_friction >= 0, got "
+                             f"{self.solver_iterations!r}, {self.object_friction!r}")
+        if min(self.solref) <= 0 or not all(0 < v for v in self.solimp):
+            raise SceneError(f"solref and solimp must be positive, got {self.solref!r}, "
+                             f"{self.solimp!r}")
 
 
 @dataclass(frozen=True, eq=False)

@@ -209,7 +209,36 @@ CASES = [
      "both be 0 .*or both positive"),
     ("unknown episode object", lambda: _episode("cube"), SimError, "cube"),
     ("unknown episode option", lambda: _episode("l_bar", grip=3.0), SimError, "grip"),
+    ("integer slip threshold below zero", lambda: _episode("l_bar", slip_position=-1),
+     SimError, "slip_position.*-1"),
+    ("string episode seed", lambda: _episode("l_bar", seed="1"), SimError, "seed.*'1'"),
+    ("float episode seed", lambda: _episode("l_bar", seed=1.5), SimError, "seed.*1.5"),
+    ("negative episode seed", lambda: _episode("l_bar", seed=-3), SimError, "seed.*-3"),
+    ("contact settings as a dict", lambda: _episode("l_bar", contact={"timestep": 1e-3}),
+     SimError, "contact.*ContactSettings.*dict"),
+    ("bool where a stiffness belongs", lambda: _episode("l_bar", stiffness=True), SimError,
+     "stiffness.*True"),
+    ("NaN settle time", lambda: _episode("l_bar", settle_time=math.nan), SimError,
+     "settle_time.*nan"),
+    ("overlapping boxes", lambda: planning.load_mesh(_overlapping_boxes()),
+     planning.MeshSelfIntersectionError, "overlapping shells.*counting the overlap twice"),
+    ("duplicated faces", lambda: planning.load_mesh(_duplicated_faces()),
+     planning.MeshDuplicateFacesError, "12 of 24 faces are duplicates"),
+    ("centimetre mesh", lambda: planning.load_mesh(trimesh.creation.box([12.5, 2.5, 2.5])),
+     planning.MeshScaleError, "probably in centimetres"),
 ]
+
+
+def _overlapping_boxes():
+    a = trimesh.creation.box([0.03, 0.03, 0.06])
+    b = a.copy()
+    b.apply_translation([0.01, 0.0, 0.0])
+    return trimesh.util.concatenate([a, b])
+
+
+def _duplicated_faces():
+    m = trimesh.creation.box([0.03, 0.03, 0.06])
+    return trimesh.Trimesh(m.vertices, np.vstack([m.faces, m.faces]), process=False)
 
 
 def _unreachable_plan():
@@ -222,10 +251,10 @@ def _unreachable_plan():
                          DualArmCell(), np.random.default_rng(0))
 
 
-def _episode(obj, **config):
+def _episode(obj, seed=0, **config):
     from sim.episode import run_episode
 
-    return run_episode(obj, **config)
+    return run_episode(obj, seed, **config)
 
 
 @pytest.mark.parametrize(("name", "call", "error", "match"), CASES, ids=[c[0] for c in CASES])
