@@ -56,6 +56,7 @@ from estimator.errors import (
     UnobservableError,
 )
 from estimator.geometry import check_spanning
+from estimator.handover_symmetry import resolve_handover_symmetry
 from estimator.information import (
     InvalidCriterionError,
     criterion_score,
@@ -175,6 +176,7 @@ __all__ = [
     "rank_candidates",
     "register_backend",
     "registered_backends",
+    "resolve_handover_symmetry",
     "resolve_symmetry",
     "se3",
     "triplet_information",

@@ -33,6 +33,7 @@ import numpy as np
 
 from estimator import se3
 from estimator.errors import InvalidObservationError
+from estimator.handover_symmetry import resolve_handover_symmetry
 from estimator.types import DEFAULT_SIGMA_ROTATION, DEFAULT_SIGMA_TRANSLATION, GraspObservation
 
 __all__ = ["MeasuredGrasp", "chain_handovers"]
@@ -70,6 +71,9 @@ def chain_handovers(
 ) -> list[GraspObservation]:
     """Turn a logged handover sequence into observations in one reference frame.
 
+    Readings reported turned 180 deg about the approach axis are turned back first
+    (:func:`estimator.handover_symmetry.resolve_handover_symmetry`).
+
     Args:
         grasps: The grasps in execution order; grasp ``k > 0`` is held by ``grasps[k-1].arm``.
         T_world_base: ``(4, 4)`` pose of each arm's base in the world frame, by arm name;
@@ -86,10 +90,20 @@ def chain_handovers(
     """
     bases = {name: se3.validate_pose(T, f"T_world_base[{name!r}]")
              for name, T in (T_world_base or {}).items()}
+    grasps = list(grasps)
+    out = _chain(grasps, bases, T_world_base is not None)  # validates every reading
+    # Issue 11: a turned first reading turns the whole chain, which the static-frame check
+    # cannot see; the per-arm readings can tell (estimator.handover_symmetry).
+    resolved, turned = resolve_handover_symmetry(grasps, bases if T_world_base is not None
+                                                 else None)
+    return _chain(resolved, bases, T_world_base is not None) if turned else out
 
+
+def _chain(grasps: Sequence[MeasuredGrasp], bases: Mapping[str, np.ndarray],
+           with_bases: bool) -> list[GraspObservation]:
     def to_world(arm: str, T: np.ndarray, what: str) -> np.ndarray:
         T = se3.validate_pose(T, what)
-        if T_world_base is None:
+        if not with_bases:
             return T
         if not isinstance(arm, str) or arm not in bases:  # issue 11: unhashable arms too
             raise InvalidObservationError(

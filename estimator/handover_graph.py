@@ -82,6 +82,7 @@ from estimator.errors import (
     named_solver_errors,
 )
 from estimator.gtsam_backend import lm_params
+from estimator.handover_symmetry import resolve_handover_symmetry
 from estimator.measurement import PINNED
 from estimator.observability import RANK_TOL, describe_twist, observability
 from estimator.types import (
@@ -222,6 +223,7 @@ class _TrialGraph:
     values: gtsam.Values
     labels: tuple[str, ...]
     n_grasps: int
+    turned: tuple[str, ...] = ()
 
 
 def _bases(T_world_base: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
@@ -262,6 +264,8 @@ def _trial_graph(
     if bias_arm is not None:
         corrected[bias_arm] = se3.inverse(T_bias0) @ bases[bias_arm]
     obs = chain_handovers(trial, corrected)  # validates poses, holders and arm names
+    # The factors use the raw readings: turn back the ones reported turned, as the chain did.
+    trial, turned = resolve_handover_symmetry(trial, corrected)
     X0 = estimate_exact(obs).T_ref_object if initial is None else se3.validate_pose(
         initial, "initial")
 
@@ -290,7 +294,7 @@ def _trial_graph(
                 reading_noise, [*keys, _BIAS_KEY] if biased else keys,
                 _HolderError(bases[holder] @ g.T_base_holder, biased)))
             labels.append(f"holder[{k}]")
-    return _TrialGraph(graph, values, tuple(labels), len(trial))
+    return _TrialGraph(graph, values, tuple(labels), len(trial), turned)
 
 
 def _optimise(
@@ -382,7 +386,9 @@ def estimate_handover(
         ``"cost"``, ``"chi2"`` (per factor, by label ``"reading[k]"``, ``"holder[k]"``,
         ``"grasp[k]"``), ``"total_chi2"``, ``"total_dof"`` (``3N - 6``), ``"total_p_value"``,
         ``"T_world_objects"`` (``(N, 4, 4)``, ``W_k``), ``"singular_values"`` (``(6,)`` of that
-        reduced Jacobian, descending) and
+        reduced Jacobian, descending), ``"turned_readings"`` (the readings reported turned
+        180 deg about their approach axis and turned back,
+        :func:`estimator.handover_symmetry.resolve_handover_symmetry`) and
         ``"solve_time"`` (s).
 
     Raises:
@@ -429,6 +435,7 @@ def estimate_handover(
         "T_world_objects": np.array(
             [values.atPose3(_object_key(0, k)).matrix() for k in range(tg.n_grasps)]),
         "singular_values": s,
+        "turned_readings": tg.turned,
         "solve_time": time.perf_counter() - t0,
     }
     return PoseEstimate(values.atPose3(_object_key(0, 0)).matrix(), "handover_graph",
