@@ -1,10 +1,12 @@
-"""The bad-input table of issue 11 for the estimator's entry points.
+"""The bad-input table of issue 11, per public entry point.
 
-Draws cases from the fuzz strategies of ``tests/fuzz_estimator_cases.py`` (random seeds, not
-the derandomised ones of the test suite) and counts, per entry point, how many gave a correct
-result, a named error, a wrong result without a warning (must be 0) and a crash, i.e. an
-exception that is not an :class:`estimator.EstimatorError` (must be 0). Crashes and wrong
-results are printed.
+Draws cases from the fuzz strategies of ``tests/fuzz_estimator_cases.py`` and
+``tests/fuzz_input_cases.py`` (random seeds, not the derandomised ones of the test suite) and
+counts, per entry point, how many gave a correct result, a named error, a wrong result without
+a warning (must be 0) and a crash, i.e. an exception that is not the package's named error, or
+for the CLI a traceback, an exit code other than 0/2 or a message of more than one line (must
+be 0). Crashes and wrong results are printed. No episode is simulated: the ``run_episode`` row
+checks the configuration paths only, the CLI rows argument parsing and checking.
 
 Run: ``python benchmarks/fuzz_table.py [--examples 1000]`` (from the repository root).
 """
@@ -29,6 +31,16 @@ from fuzz_estimator_cases import (
     estimate_cases,
     handover_cases,
     observation_cases,
+)
+from fuzz_input_cases import (
+    classify_cli,
+    classify_episode_config,
+    classify_grasps,
+    classify_mesh,
+    cli_cases,
+    episode_config_cases,
+    grasp_cases,
+    mesh_cases,
 )
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -66,6 +78,10 @@ def main() -> None:
         ("calibrate_handover_bias (any option)",
          st.tuples(st.sampled_from(HANDOVER_BIAS_OPTIONS), calibration_values),
          calibration_classifier(True), max(k // 10, 1)),
+        ("load_mesh (known defects)", mesh_cases(), classify_mesh, k),
+        ("plan_grasps (any argument)", grasp_cases(), classify_grasps, max(k // 4, 1)),
+        ("run_episode config (validation)", episode_config_cases(), classify_episode_config, k),
+        ("regrasp CLI (every subcommand)", cli_cases(), classify_cli, k),
     ]
     print(f"{'entry point':<34} {'tried':>6} {'named':>6} {'correct':>8} {'wrong':>6} "
           f"{'crash':>6}")

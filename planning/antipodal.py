@@ -86,6 +86,15 @@ class AntipodalConfig:
     ray_engine: str = "auto"
 
     def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if f.name == "ray_engine":
+                continue
+            # Issue 11: bools, strings and None once reached the comparisons below (TypeError)
+            # or passed as numbers.
+            if isinstance(value, bool | np.bool_) or not isinstance(value, int | float |
+                                                                    np.integer | np.floating):
+                raise ConfigError(f"AntipodalConfig.{f.name} must be a number, got {value!r}")
         for name in ("n_samples", "n_rotations", "footprint_grid"):
             value = getattr(self, name)
             if not (isinstance(value, int | np.integer) and value >= (2 if name ==
@@ -193,9 +202,22 @@ def plan_grasps(
 
     Raises:
         MeshError: The mesh fails :func:`planning.objects.check_mesh`.
-        ConfigError: Bad settings.
+        ConfigError: Bad settings, an unknown option, or a ``gripper``/``rng``/``config`` of
+            the wrong type.
         NoGraspError: Every candidate was rejected; the message counts each stage.
     """
+    known = {f.name for f in dataclasses.fields(AntipodalConfig)}
+    unknown = sorted(set(overrides) - known)
+    if unknown:
+        raise ConfigError(f"unknown plan_grasps option(s) {unknown}; AntipodalConfig has "
+                          f"{sorted(known)}")
+    if config is not None and not isinstance(config, AntipodalConfig):
+        raise ConfigError(f"config must be an AntipodalConfig, got {type(config).__name__}")
+    if not isinstance(gripper, HandE):
+        raise ConfigError(f"gripper must be a HandE, got {type(gripper).__name__} {gripper!r:.60}")
+    if not isinstance(rng, np.random.Generator):
+        raise ConfigError(f"rng must be a numpy.random.Generator, got {type(rng).__name__} "
+                          f"{rng!r:.60}")
     cfg = dataclasses.replace(config or AntipodalConfig(), **overrides)
     check_mesh(mesh)
     rays = make_ray_intersector(mesh, cfg.ray_engine)

@@ -12,6 +12,7 @@ the mitre plane ``y + z = t/2``. For the square section this is exactly the extr
 
 from __future__ import annotations
 
+import numbers
 import os
 from pathlib import Path
 
@@ -260,7 +261,8 @@ def load_mesh(
             raise MeshError(f"{str(path)!r} holds no triangle mesh ({type(mesh).__name__})")
         mesh.merge_vertices(merge_tex=True, merge_norm=True)
     if scale is not None:
-        if not (np.isfinite(scale) and scale > 0):
+        real = isinstance(scale, numbers.Real) and not isinstance(scale, bool | np.bool_)
+        if not (real and np.isfinite(scale) and scale > 0):
             raise MeshScaleError(f"scale {scale!r} must be a positive finite number")
         mesh.apply_scale(float(scale))
     try:

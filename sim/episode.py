@@ -45,6 +45,7 @@ from planning.ur_kinematics import URKinematics
 from sim.admittance import AdmittanceLaw, AdmittanceParams
 from sim.config_checks import check_seed
 from sim.controller import CartesianAdmittance, Gripper, JointServo, external_wrench
+from sim.episode_checks import PadSlideMonitor, check_episode, compose
 from sim.episode_setup import (
     motion_of,
     part_of,
@@ -339,7 +340,8 @@ def run_episode(
         return EpisodeResult(Outcome.IK_FAILED, unreachable, [], None, {}, [], np.zeros(2),
                              T_placed, T_assumed, regrasp)
     errors = ErrorModel() if errors is None else errors
-    runner = _Runner(mesh, T_placed, cell, cfg, regrasp.q_home, on_step, errors,
+    pads = PadSlideMonitor(cell.arms)
+    runner = _Runner(mesh, T_placed, cell, cfg, regrasp.q_home, compose(pads, on_step), errors,
                      errors.sensors(np.random.default_rng([seed, 13])))
     records: list[GraspRecord] = []
     observations: list[GraspObservation] = []
@@ -347,9 +349,15 @@ def run_episode(
     slip = np.zeros(2)
     t0 = time.perf_counter()
     outcome, message = Outcome.SUCCESS, ""
+    checks = None
     try:
         _execute(runner, regrasp, cfg, records)
         observations, T_ref_true, slip = _observations(records, regrasp, cfg)
+        # Issue 11, class 8: what the encoders alone cannot show (sim.episode_checks), from
+        # the sensors; then the check against MuJoCo's truth.
+        checks = check_episode(records, regrasp, pads, cfg)
+        if checks.outcome is not None:
+            raise _EpisodeFailedError(checks.outcome, checks.message)
         if slip[0] > cfg.slip_position or slip[1] > cfg.slip_rotation:
             raise _EpisodeFailedError(Outcome.SLIPPED,
                            f"object moved {slip[0] * 1e3:.3f} mm / {math.degrees(slip[1]):.3f} "
@@ -374,7 +382,7 @@ def run_episode(
         estimates["handover_graph"] = handover_estimate(grasps, covs, cell)
     return EpisodeResult(outcome, message, observations, T_ref_true, estimates, records, slip,
                          T_placed, T_assumed, regrasp, float(runner.data.time), wall,
-                         runner.steps)
+                         runner.steps, checks)
 
 
 def _check_arguments(*, cell: object, plan: object, on_step: object, errors: object,
@@ -446,6 +454,7 @@ def _grasp(r: _Runner, arm: str, step, cfg: EpisodeConfig, *, admittance: bool,
         holder_disturbance=disturbance, converged=converged, holder=holder,
         T_world_holder=None if holder is None else r.jaw_measured(holder),
         T_world_holder_true=None if holder is None else r.jaw_true(holder),
+        holder_width=None if holder is None else r.sensors.fingers(r.grip[holder].opening(r.data)),
     )
 
 

@@ -13,6 +13,7 @@ import dataclasses
 import enum
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -31,6 +32,11 @@ class Outcome(enum.Enum):
 
     ``UNCERTIFIED``: plans exist but none reaches ``min_plan_probability`` under the planner's
     belief; decided before any motion (the best plan is in the result).
+
+    ``OFF_FACE``: a grasp closed to a width other than the planned one (finger encoders), so
+    its pads are not flat on the planned faces and its reading would mislead the estimate
+    (:mod:`sim.episode_checks`). ``SLIPPED`` is also given when the holding hand's pads sense
+    the object sliding between two readings.
     """
 
     SUCCESS = "success"
@@ -41,6 +47,7 @@ class Outcome(enum.Enum):
     SLIPPED = "slipped"
     DROPPED = "dropped"
     UNCERTIFIED = "uncertified"
+    OFF_FACE = "off_face"
 
 
 @dataclass(frozen=True)
@@ -93,6 +100,13 @@ class EpisodeConfig:
             (norm of ``log6``): a plan configuration whose FK misses its planned jaw pose, or an
             admittance target the damped least squares cannot follow, ends the episode with
             ``IK_FAILED``.
+        check_width_tolerance: Largest difference between a grasp's closed width (finger
+            encoders) and its planned width that still counts as pads flat on the planned
+            faces, m; beyond it the episode ends ``OFF_FACE`` (:mod:`sim.episode_checks`).
+        check_slide_tolerance: Largest net slide of the object along the holding hand's pads
+            between two chained readings (the simulated tactile sensor,
+            :class:`sim.episode_checks.PadSlideMonitor`), m; beyond it the episode ends
+            ``SLIPPED``.
     """
 
     placement_sigma_position: float = 0.002
@@ -128,6 +142,8 @@ class EpisodeConfig:
     min_plan_probability: float = 0.0
     approach_opening: float = 0.0125
     ik_tolerance: float = 1e-4
+    check_width_tolerance: float = 5e-4
+    check_slide_tolerance: float = 2.5e-4
 
     def __post_init__(self) -> None:
         # Types first (ints become floats where floats are declared), so that every range
@@ -186,6 +202,7 @@ class GraspRecord:
         T_world_holder: ``(4, 4)`` the holder's jaw pose from its encoders after the closing,
             or ``None``.
         T_world_holder_true: ``(4, 4)`` MuJoCo's pose of the holder's TCP then, or ``None``.
+        holder_width: The holder's pad distance then (finger encoders), m, or ``None``.
     """
 
     arm: str
@@ -202,6 +219,7 @@ class GraspRecord:
     holder: str | None = None
     T_world_holder: np.ndarray | None = None
     T_world_holder_true: np.ndarray | None = None
+    holder_width: float | None = None
 
     @property
     def peak_force(self) -> float:
@@ -234,6 +252,9 @@ class EpisodeResult:
         sim_time: Simulated time, s.
         wall_time: Wall-clock time of the simulation loop, s.
         steps: Physics steps taken.
+        checks: The post-episode checks (:class:`sim.episode_checks.EpisodeChecks`: width
+            errors, slides along the holder's pads), or ``None`` if fewer than three grasps
+            completed.
     """
 
     outcome: Outcome
@@ -249,3 +270,4 @@ class EpisodeResult:
     sim_time: float = 0.0
     wall_time: float = 0.0
     steps: int = 0
+    checks: Any = None

@@ -179,7 +179,7 @@ def test_bad_config_is_rejected():
         plan_grasps(l_bar(), GRIPPER, np.random.default_rng(0), ray_offset=1e-8)
     with pytest.raises(ConfigError, match="min_contact_fraction"):
         AntipodalConfig(min_contact_fraction=0.0)
-    with pytest.raises(TypeError):
+    with pytest.raises(ConfigError, match="no_such_option"):
         plan_grasps(l_bar(), GRIPPER, np.random.default_rng(0), no_such_option=1)
     assert issubclass(NoGraspError, PlanningError)
 

@@ -29,15 +29,23 @@ from sim.cli import (
     sweep_cmd,
     table1_cmd,
 )
+from sim.cli.checks import check_args
 from sim.errors import SimError
 
-__all__ = ["build_parser", "main", "version"]
+__all__ = ["build_parser", "check_argv", "main", "version"]
 
 SUBCOMMANDS = (demo_cmd, plan_cmd, simulate_cmd, estimate_cmd, calibrate_cmd, compare_cmd,
                sweep_cmd, table1_cmd, robustness_cmd)
 
 
-class _SubcommandParser(argparse.ArgumentParser):
+class _Parser(argparse.ArgumentParser):
+    """A usage error is one line on standard error (exit 2), like the library's errors."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
+
+
+class _SubcommandParser(_Parser):
     """Every subcommand's ``--help`` shows the default of each option."""
 
     def __init__(self, *args, **kwargs):
@@ -56,7 +64,7 @@ def version() -> str:
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every subcommand."""
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="regrasp",
         description="Reduce an object's pose uncertainty by bimanual regrasping: plan grasp "
         "triplets, simulate handovers, estimate the pose from measured jaw poses.",
@@ -70,12 +78,35 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def check_argv(argv: Sequence[str]) -> int:
+    """Parse and check ``argv`` as :func:`main` does, without running the subcommand.
+
+    Returns:
+        0 if the subcommand would run, 2 after writing the one-line error to standard error
+        (``--help`` and ``--version`` print and return 0).
+    """
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as exc:
+        return int(exc.code or 0)
+    try:
+        check_args(args)
+    except (EstimatorError, PlanningError, SimError) as exc:
+        sys.stderr.write(f"regrasp {args.command}: error: {exc}\n")
+        return 2
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``regrasp`` console script; returns the exit code."""
+    """Entry point of the ``regrasp`` console script; returns the exit code.
+
+    The arguments are checked (:func:`sim.cli.checks.check_args`) before the subcommand runs.
+    """
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
                         format="%(levelname)s %(name)s: %(message)s")
     try:
+        check_args(args)
         return args.run(args, sys.stdout)
     except BrokenPipeError:
         # The reader went away (``regrasp ... | head``): not an error of ours. Point stdout at

@@ -1,0 +1,38 @@
+"""Issue 11, class 8: MuJoCo episodes that once ended SUCCESS with the estimate far off.
+
+The two reproducers, each checked against MuJoCo's truth (what moved) and against the
+post-episode checks (which see it from the finger encoders and the pads' contacts, never the
+object's pose). The rate over fresh seeds is measured in ``docs/simulation.md``.
+"""
+
+import math
+
+import numpy as np
+
+from sim.episode import Outcome, run_episode
+
+
+def test_a_grasp_closed_on_the_edges_ends_off_face():
+    # L bar, seed 100030, 5 mm / 5 deg: the table yaw was 13.8 deg, grasp 1 closed on the
+    # bar's edges. It used to end SUCCESS with every estimate 1.0 mm / 12.6 deg off.
+    r = run_episode("l_bar", 100030, placement_sigma_position=0.005,
+                    placement_sigma_yaw=math.radians(5))
+    assert r.outcome is Outcome.OFF_FACE and "grasp 1" in r.message
+    assert r.checks.width_error[0] > 2e-3 and r.checks.width_error[2] > 4e-3
+    assert abs(r.checks.width_error[1]) < 1e-4  # grasp 2 conformed on its faces
+    assert r.estimates == {}
+    # The truth: grasp 1's pads are turned 13.8 deg about the approach axis on the object.
+    g = r.grasps[0]
+    R_obj_jaw = g.T_world_object_true[:3, :3].T @ g.T_world_grasp_true[:3, :3]
+    R_planned = r.plan.steps[0].grasp.T_object_grasp[:3, :3]
+    turn = math.degrees(math.acos(np.clip((np.trace(R_planned.T @ R_obj_jaw) - 1) / 2, -1, 1)))
+    assert turn > 10.0
+
+
+def test_a_slide_in_the_holding_hand_between_readings_ends_slipped():
+    # Diamond L, seed 100043, no placement error: while hand b carried the object to handover 3
+    # it crept 0.58 mm along b's pads; the estimate used to be 0.47 mm off, SUCCESS.
+    r = run_episode("diamond_l", 100043, placement_sigma_position=0.0, placement_sigma_yaw=0.0)
+    assert r.outcome is Outcome.SLIPPED and "sensed" in r.message
+    assert r.checks.holder_slide[2] > 2.5e-4 and np.all(np.abs(r.checks.width_error) < 1e-4)
+    assert 0.5e-3 < r.slip[0] < 1e-3  # MuJoCo's truth: moved, below the 1 mm truth threshold
