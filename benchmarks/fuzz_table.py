@@ -83,7 +83,7 @@ def main() -> None:
         ("run_episode config (validation)", episode_config_cases(), classify_episode_config, k),
         ("regrasp CLI (every subcommand)", cli_cases(), classify_cli, k),
     ]
-    print(f"{'entry point':<34} {'tried':>6} {'named':>6} {'correct':>8} {'wrong':>6} "
+    print(f"{'entry point':<38} {'tried':>6} {'named':>6} {'correct':>8} {'wrong':>6} "
           f"{'crash':>6}")
     problems = []
     for label, strategy, classify, n in rows:
