@@ -103,6 +103,8 @@ class EpisodeConfig:
         check_width_tolerance: Largest difference between a grasp's closed width (finger
             encoders) and its planned width that still counts as pads flat on the planned
             faces, m; beyond it the episode ends ``OFF_FACE`` (:mod:`sim.episode_checks`).
+            Measured: pads flat on their faces read 7-13 µm under the planned width (contact
+            penetration); a pad tilted 0.3 deg on an edge reads 185 µm over it.
         check_slide_tolerance: Largest net slide of the object along the holding hand's pads
             between two chained readings (the simulated tactile sensor,
             :class:`sim.episode_checks.PadSlideMonitor`), m; beyond it the episode ends
@@ -142,7 +144,7 @@ class EpisodeConfig:
     min_plan_probability: float = 0.0
     approach_opening: float = 0.0125
     ik_tolerance: float = 1e-4
-    check_width_tolerance: float = 5e-4
+    check_width_tolerance: float = 5e-5
     check_slide_tolerance: float = 2.5e-4
 
     def __post_init__(self) -> None:
