@@ -84,7 +84,9 @@ def test_admittance_disturbs_the_held_object_less_than_position_control(plan, ad
                          admittance_run.estimates["exact"].T_ref_object)
         assert err_stiff[0] > err_adm[0] and err_stiff[1] > err_adm[1]
     else:
-        assert stiff.outcome is Outcome.SLIPPED
+        # The push moved the object in b (SLIPPED) or tilted it in b's pads, which then hold
+        # it wider than planned at grasp 3's reading (OFF_FACE, issue 11's width check).
+        assert stiff.outcome in (Outcome.SLIPPED, Outcome.OFF_FACE)
 
 
 def test_too_low_friction_is_reported_as_a_failure(plan):
