@@ -78,6 +78,7 @@ from estimator.errors import (
 )
 from estimator.geometry import check_observations
 from estimator.gtsam_backend import lm_params
+from estimator.handover_symmetry import resolve_handover_symmetry
 from estimator.measurement import PINNED
 from estimator.observability import RANK_TOL, observability, unobservable_error
 from estimator.types import (
@@ -218,6 +219,7 @@ class _TrialGraph:
     values: gtsam.Values
     labels: tuple[str, ...]
     n_grasps: int
+    turned: tuple[str, ...] = ()
 
 
 def _bases(T_world_base: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
@@ -258,6 +260,8 @@ def _trial_graph(
     if bias_arm is not None:
         corrected[bias_arm] = se3.inverse(T_bias0) @ bases[bias_arm]
     obs = chain_handovers(trial, corrected)  # validates poses, holders and arm names
+    # The factors use the raw readings: turn back the ones reported turned, as the chain did.
+    trial, turned = resolve_handover_symmetry(trial, corrected)
     # The numpy closed form, not the CasADi one: the calibration's LM stops on a relative
     # decrease of 1e-14, which the last bits of its start decide on near-noise-free data.
     X0 = exact_pose(check_observations(obs), compiled=False) if initial is None else (
@@ -288,7 +292,7 @@ def _trial_graph(
                 reading_noise, [*keys, _BIAS_KEY] if biased else keys,
                 _HolderError(bases[holder] @ g.T_base_holder, biased)))
             labels.append(f"holder[{k}]")
-    return _TrialGraph(graph, values, tuple(labels), len(trial))
+    return _TrialGraph(graph, values, tuple(labels), len(trial), turned)
 
 
 def _optimise(
@@ -380,7 +384,9 @@ def estimate_handover(
         ``"cost"``, ``"chi2"`` (per factor, by label ``"reading[k]"``, ``"holder[k]"``,
         ``"grasp[k]"``), ``"total_chi2"``, ``"total_dof"`` (``3N - 6``), ``"total_p_value"``,
         ``"T_world_objects"`` (``(N, 4, 4)``, ``W_k``), ``"singular_values"`` (``(6,)`` of that
-        reduced Jacobian, descending) and
+        reduced Jacobian, descending), ``"turned_readings"`` (the readings reported turned
+        180 deg about their approach axis and turned back,
+        :func:`estimator.handover_symmetry.resolve_handover_symmetry`) and
         ``"solve_time"`` (s).
 
     Raises:
@@ -422,6 +428,7 @@ def estimate_handover(
         "T_world_objects": np.array(
             [values.atPose3(_object_key(0, k)).matrix() for k in range(tg.n_grasps)]),
         "singular_values": s,
+        "turned_readings": tg.turned,
         "solve_time": time.perf_counter() - t0,
     }
     return PoseEstimate(values.atPose3(_object_key(0, 0)).matrix(), "handover_graph",

@@ -44,7 +44,9 @@ from planning.plan import RegraspPlan
 from planning.ur_kinematics import URKinematics
 from sim.errors import SimConfigError
 from sim.mujoco.admittance import AdmittanceLaw, AdmittanceParams
+from sim.mujoco.config_checks import check_seed
 from sim.mujoco.controller import CartesianAdmittance, Gripper, JointServo, external_wrench
+from sim.mujoco.episode_checks import PadSlideMonitor, check_episode, compose
 from sim.mujoco.episode_setup import (
     motion_of,
     part_of,
@@ -293,8 +295,14 @@ def run_episode(
         raised.
 
     Raises:
-        SimConfigError: On a bad ``obj``, an unknown option or a bad configuration value.
+        SimConfigError: On a bad ``obj``, ``seed`` (not a non-negative integer) or argument
+            type, an unknown option or a bad configuration value (wrong type, out of range,
+            not finite); all are checked before any planning or simulation.
+        SceneError: A bad :class:`~sim.mujoco.scene.ContactSettings` value.
     """
+    seed = check_seed(seed, SimConfigError)
+    _check_arguments(cell=cell, plan=plan, on_step=on_step, errors=errors,
+                     calibration=calibration)
     known = {f.name for f in dataclasses.fields(EpisodeConfig)}
     unknown = sorted(set(config) - known)
     if unknown:
@@ -332,7 +340,8 @@ def run_episode(
         return EpisodeResult(Outcome.IK_FAILED, unreachable, [], None, {}, [], np.zeros(2),
                              T_placed, T_assumed, regrasp)
     errors = ErrorModel() if errors is None else errors
-    runner = _Runner(mesh, T_placed, cell, cfg, regrasp.q_home, on_step, errors,
+    pads = PadSlideMonitor(cell.arms)
+    runner = _Runner(mesh, T_placed, cell, cfg, regrasp.q_home, compose(pads, on_step), errors,
                      errors.sensors(np.random.default_rng([seed, 13])))
     records: list[GraspRecord] = []
     observations: list[GraspObservation] = []
@@ -340,9 +349,15 @@ def run_episode(
     slip = np.zeros(2)
     t0 = time.perf_counter()
     outcome, message = Outcome.SUCCESS, ""
+    checks = None
     try:
         _execute(runner, regrasp, cfg, records)
         observations, T_ref_true, slip = _observations(records, regrasp, cfg)
+        # Issue 11, class 8: what the encoders alone cannot show (sim.mujoco.episode_checks), from
+        # the sensors; then the check against MuJoCo's truth.
+        checks = check_episode(records, regrasp, pads, cfg)
+        if checks.outcome is not None:
+            raise _EpisodeFailedError(checks.outcome, checks.message)
         if slip[0] > cfg.slip_position or slip[1] > cfg.slip_rotation:
             raise _EpisodeFailedError(Outcome.SLIPPED,
                            f"object moved {slip[0] * 1e3:.3f} mm / {math.degrees(slip[1]):.3f} "
@@ -367,7 +382,24 @@ def run_episode(
         estimates["handover_graph"] = handover_estimate(grasps, covs, cell)
     return EpisodeResult(outcome, message, observations, T_ref_true, estimates, records, slip,
                          T_placed, T_assumed, regrasp, float(runner.data.time), wall,
-                         runner.steps)
+                         runner.steps, checks)
+
+
+def _check_arguments(*, cell: object, plan: object, on_step: object, errors: object,
+                     calibration: object) -> None:
+    expected = {"cell": (cell, DualArmCell), "errors": (errors, ErrorModel),
+                "calibration": (calibration, estimator.CalibrationResult)}
+    for name, (value, cls) in expected.items():
+        if value is not None and not isinstance(value, cls):
+            raise SimConfigError(f"{name} must be {cls.__name__} or None, got "
+                                 f"{type(value).__name__} {value!r:.80}")
+    if on_step is not None and not callable(on_step):
+        raise SimConfigError(f"on_step must be callable or None, got {type(on_step).__name__}")
+    if plan is not None and not (isinstance(plan, tuple) and len(plan) == 2
+                                 and isinstance(plan[0], RegraspPlan)
+                                 and np.shape(plan[1]) == (4, 4)):
+        raise SimConfigError(f"plan must be a (RegraspPlan, (4, 4) pose) pair from "
+                             f"plan_episode, got {type(plan).__name__}")
 
 
 def _execute(r: _Runner, plan: RegraspPlan, cfg: EpisodeConfig,
@@ -422,6 +454,7 @@ def _grasp(r: _Runner, arm: str, step, cfg: EpisodeConfig, *, admittance: bool,
         holder_disturbance=disturbance, converged=converged, holder=holder,
         T_world_holder=None if holder is None else r.jaw_measured(holder),
         T_world_holder_true=None if holder is None else r.jaw_true(holder),
+        holder_width=None if holder is None else r.sensors.fingers(r.grip[holder].opening(r.data)),
     )
 
 

@@ -22,6 +22,7 @@ from planning.errors import PlanningError
 from planning.errors import UnknownObjectError as PlanningUnknownObjectError
 from planning.grouping import group_by_axis
 from planning.handover import plan_handover
+from planning.objects import check_mesh
 from planning.parts import Part, resolve_part
 from planning.plan import RegraspPlan
 from planning.triplets import rank_triplets
@@ -31,9 +32,17 @@ __all__ = ["motion_of", "part_of", "placement_error", "plan_episode", "unreachab
 
 
 def part_of(obj: str | trimesh.Trimesh | Part) -> Part:
-    """The registry's part for ``obj``; a bad one is a :class:`SimConfigError`."""
+    """The registry's part for ``obj``; a bad one is a :class:`SimConfigError`.
+
+    A :class:`planning.parts.Part` built by hand is checked too
+    (:func:`planning.objects.check_mesh`): an open or self-intersecting mesh is bad input
+    here, not a ``PLAN_FAILED`` episode later.
+    """
     try:
-        return resolve_part(obj)
+        part = resolve_part(obj)
+        if isinstance(obj, Part):
+            check_mesh(part.mesh)
+        return part
     except PlanningUnknownObjectError as exc:
         raise UnknownObjectError(str(exc)) from exc
     except PlanningError as exc:

@@ -13,6 +13,7 @@ import dataclasses
 import enum
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -20,6 +21,7 @@ from estimator import GraspObservation, PoseEstimate
 from planning.plan import RegraspPlan
 from planning.uncertainty import PlacementBelief
 from sim.errors import SimConfigError
+from sim.mujoco.config_checks import check_typed_fields
 from sim.mujoco.scene import ContactSettings
 
 __all__ = ["EpisodeConfig", "EpisodeResult", "GraspRecord", "Outcome"]
@@ -30,6 +32,11 @@ class Outcome(enum.Enum):
 
     ``UNCERTIFIED``: plans exist but none reaches ``min_plan_probability`` under the planner's
     belief; decided before any motion (the best plan is in the result).
+
+    ``OFF_FACE``: a grasp closed to a width other than the planned one (finger encoders), so
+    its pads are not flat on the planned faces and its reading would mislead the estimate
+    (:mod:`sim.mujoco.episode_checks`). ``SLIPPED`` is also given when the holding hand's pads sense
+    the object sliding between two readings.
     """
 
     SUCCESS = "success"
@@ -40,6 +47,7 @@ class Outcome(enum.Enum):
     SLIPPED = "slipped"
     DROPPED = "dropped"
     UNCERTIFIED = "uncertified"
+    OFF_FACE = "off_face"
 
 
 @dataclass(frozen=True)
@@ -92,6 +100,15 @@ class EpisodeConfig:
             (norm of ``log6``): a plan configuration whose FK misses its planned jaw pose, or an
             admittance target the damped least squares cannot follow, ends the episode with
             ``IK_FAILED``.
+        check_width_tolerance: Largest difference between a grasp's closed width (finger
+            encoders) and its planned width that still counts as pads flat on the planned
+            faces, m; beyond it the episode ends ``OFF_FACE`` (:mod:`sim.mujoco.episode_checks`).
+            Measured: pads flat on their faces read 7-13 µm under the planned width (contact
+            penetration); a pad tilted 0.3 deg on an edge reads 185 µm over it.
+        check_slide_tolerance: Largest net slide of the object along the holding hand's pads
+            between two chained readings (the simulated tactile sensor,
+            :class:`sim.mujoco.episode_checks.PadSlideMonitor`), m; beyond it the episode ends
+            ``SLIPPED``.
     """
 
     placement_sigma_position: float = 0.002
@@ -127,11 +144,16 @@ class EpisodeConfig:
     min_plan_probability: float = 0.0
     approach_opening: float = 0.0125
     ik_tolerance: float = 1e-4
+    check_width_tolerance: float = 5e-5
+    check_slide_tolerance: float = 2.5e-4
 
     def __post_init__(self) -> None:
+        # Types first (ints become floats where floats are declared), so that every range
+        # check below sees every value: an integer -1 once skipped them.
+        check_typed_fields(self, SimConfigError)
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
-            if isinstance(v, float) and not (math.isfinite(v) and v >= 0):
+            if isinstance(v, float) and not v >= 0:
                 raise SimConfigError(f"EpisodeConfig.{f.name} must be finite and >= 0, got {v!r}")
         if not 0.0 <= self.min_plan_probability <= 1.0:
             raise SimConfigError(f"EpisodeConfig.min_plan_probability must be in [0, 1], got "
@@ -144,7 +166,9 @@ class EpisodeConfig:
             if v is not None and not (math.isfinite(v) and v >= 0):
                 raise SimConfigError(f"EpisodeConfig.{name} must be None or finite and >= 0, "
                                      f"got {v!r}")
-        for name in ("stiffness", "mass", "inertia", "grip_force", "joint_speed"):
+        for name in ("stiffness", "mass", "inertia", "grip_force", "joint_speed", "finger_speed",
+                     "close_timeout", "sigma_translation", "sigma_rotation", "ik_tolerance",
+                     "planner_samples", "plan_belief_samples"):
             if not getattr(self, name) > 0:
                 raise SimConfigError(f"EpisodeConfig.{name} must be > 0, got "
                                      f"{getattr(self, name)!r}")
@@ -180,6 +204,7 @@ class GraspRecord:
         T_world_holder: ``(4, 4)`` the holder's jaw pose from its encoders after the closing,
             or ``None``.
         T_world_holder_true: ``(4, 4)`` MuJoCo's pose of the holder's TCP then, or ``None``.
+        holder_width: The holder's pad distance then (finger encoders), m, or ``None``.
     """
 
     arm: str
@@ -196,6 +221,7 @@ class GraspRecord:
     holder: str | None = None
     T_world_holder: np.ndarray | None = None
     T_world_holder_true: np.ndarray | None = None
+    holder_width: float | None = None
 
     @property
     def peak_force(self) -> float:
@@ -228,6 +254,9 @@ class EpisodeResult:
         sim_time: Simulated time, s.
         wall_time: Wall-clock time of the simulation loop, s.
         steps: Physics steps taken.
+        checks: The post-episode checks (:class:`sim.mujoco.episode_checks.EpisodeChecks`: width
+            errors, slides along the holder's pads), or ``None`` if fewer than three grasps
+            completed.
     """
 
     outcome: Outcome
@@ -243,3 +272,4 @@ class EpisodeResult:
     sim_time: float = 0.0
     wall_time: float = 0.0
     steps: int = 0
+    checks: Any = None
