@@ -409,6 +409,7 @@ def estimate_gtsam(
 
     t0 = time.perf_counter()
     weights = None
+    solved = None  # Gauss-Newton's (values, steps, last step, [A | b]) when it ran
     extra: dict[str, object] = {}
     fac, J0 = grasp_factors, problem.information_jacobian
     if robust == "gnc":
@@ -441,12 +442,11 @@ def estimate_gtsam(
             T0, its, _ = _optimise(_graph(obs, pr, robust="huber", threshold=threshold,
                                           factors=fac, J0=J0), T0, max_iterations)
         graph = _graph(obs, pr, robust=robust, threshold=threshold, factors=fac, J0=J0)
-        solved = None
         if robust is None and pr is None and initial is None:
             # From the exact closed form, within the noise of the optimum: Gauss-Newton.
             solved = _gauss_newton(graph, T0, min(max_iterations, GAUSS_NEWTON_STEPS))
         if solved is not None:
-            values, iterations, delta = solved
+            values, iterations, delta, Ab_last = solved
             extra["polish_step"] = delta
         else:
             T, iterations, cost, values = _optimise_values(graph, T0, max_iterations)
@@ -468,9 +468,15 @@ def estimate_gtsam(
     t_solved = time.perf_counter()
     # The graph linearised at the solution: its whitened Jacobian is the information of the one
     # variable, whose inverse is GTSAM's marginal covariance (gtsam.Marginals); b is minus the
-    # whitened error, so the grasp residuals are its first rows per factor.
-    Ab = graph.linearize(values).augmentedJacobian()
-    A, b = Ab[:, :6], Ab[:, 6]
+    # whitened error, so the grasp residuals are its first rows per factor. After Gauss-Newton,
+    # the last linearisation is a step below STEP_TOL (1e-12) from the solution: its Jacobian
+    # is the solution's to that order, and b moved by A @ step exactly to first order (the
+    # second-order term, ~1e-24, is below rounding). That saves linearising once more.
+    if solved is not None:
+        A, b = Ab_last[:, :6], Ab_last[:, 6] - Ab_last[:, :6] @ delta
+    else:
+        Ab = graph.linearize(values).augmentedJacobian()
+        A, b = Ab[:, :6], Ab[:, 6]
     residuals = None
     if robust is None:
         rows = 6 if fac == "pose3" else 3  # a PriorFactorPose3 has three zero rows
@@ -498,38 +504,49 @@ _ROUNDING_STEP = 1e-8
 
 
 def _step(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values) -> gtsam.VectorValues:
-    """The Gauss-Newton step of ``graph`` at ``values``, by GTSAM's dense solve.
+    """The Gauss-Newton step of ``graph`` at ``values``, by GTSAM's dense solve."""
+    return _linear_step(graph, values)[0]
+
+
+def _linear_step(
+    graph: gtsam.NonlinearFactorGraph, values: gtsam.Values
+) -> tuple[gtsam.VectorValues, gtsam.GaussianFactorGraph]:
+    """The Gauss-Newton step of ``graph`` at ``values`` and the linear system it solved.
 
     One variable: ``optimizeDensely`` solves the same linear system as the elimination of
     ``optimize`` at half its cost.
     """
+    linear = graph.linearize(values)
     try:
-        delta = graph.linearize(values).optimizeDensely()
+        delta = linear.optimizeDensely()
     except RuntimeError:
-        return _scaled_step(graph, values)  # issue 11: badly scaled, well posed
+        return _scaled_step(graph, values), linear  # issue 11: badly scaled, well posed
     if not math.isfinite(sum(delta.at(_KEY).tolist())):  # a singular dense system
-        return _scaled_step(graph, values)
-    return delta
+        return _scaled_step(graph, values), linear
+    return delta, linear
 
 
 def _gauss_newton(
     graph: gtsam.NonlinearFactorGraph, T_start: np.ndarray, steps: int
-) -> tuple[gtsam.Values, int, np.ndarray] | None:
-    """Undamped Gauss-Newton on ``graph`` from ``T_start``: ``(values, steps, last step)``.
+) -> tuple[gtsam.Values, int, np.ndarray, np.ndarray] | None:
+    """Undamped Gauss-Newton on ``graph`` from ``T_start``.
 
-    ``None`` if no step fell below :data:`STEP_TOL` within ``steps`` or the cost grew (the
-    caller then runs Levenberg-Marquardt).
+    Returns:
+        ``(values, steps, last step, [A | b])``: the solution, the steps taken, the last
+        (below :data:`STEP_TOL`) step and the augmented Jacobian of the last linearisation,
+        taken that step before the solution. ``None`` if no step fell below :data:`STEP_TOL`
+        within ``steps`` or the cost grew (the caller then runs Levenberg-Marquardt).
     """
     values = gtsam.Values()
     values.insert(_KEY, gtsam.Pose3(T_start))
     cost = graph.error(values)
     for it in range(1, steps + 1):
-        delta = _step(graph, values)
+        delta, linear = _linear_step(graph, values)
         values = values.retract(delta)
         dx = delta.at(_KEY)
         largest = max(map(abs, dx.tolist()))
         if largest < STEP_TOL:
-            return values, it, dx
+            return values, it, dx, linear.augmentedJacobian()
         if largest > _ROUNDING_STEP:  # below: a decrease under rounding
             new_cost = graph.error(values)
             if not new_cost <= cost:
