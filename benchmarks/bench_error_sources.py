@@ -122,8 +122,15 @@ def budget_sources() -> dict[str, ErrorModel]:
 
 
 def _budget(seeds, args) -> None:
+    path = os.path.join(os.path.dirname(__file__), "results", "budget.json")
     rows = {}
+    if args.sources and os.path.exists(path):
+        # A partial rerun keeps the other rows of the saved budget.
+        with open(path) as f:
+            rows = json.load(f)["rows"]
     for name, em in budget_sources().items():
+        if args.sources and not any(name.startswith(w) for w in args.sources):
+            continue
         runs = run_error_study("l_bar", seeds, em, workers=args.workers, **CONTACT)
         s = summarize(runs)
         print(format_study(name, runs, s), flush=True)
@@ -133,7 +140,6 @@ def _budget(seeds, args) -> None:
                           "rmse_rotation": v.rmse_rotation,
                           "predicted_rotation": v.predicted_rotation}
                       for m, v in s.items()}
-    path = os.path.join(os.path.dirname(__file__), "results", "budget.json")
     with open(path, "w") as f:
         json.dump({"seeds": [seeds.start, seeds.stop - 1], **CONTACT, "rows": rows}, f, indent=1)
 
@@ -188,6 +194,9 @@ def main() -> None:
     p.add_argument("--first-seed", type=int, default=1000)
     p.add_argument("--encoder-sigma", type=float, default=1e-4)
     p.add_argument("--workers", type=int, default=1)
+    p.add_argument("--sources", nargs="+", default=None,
+                   help="budget: only the rows whose name starts with one of these "
+                        "(e.g. 'wrist' 'all'); the other saved rows are kept")
     args = p.parse_args()
     seeds = range(args.first_seed, args.first_seed + args.episodes)
     t0 = time.perf_counter()

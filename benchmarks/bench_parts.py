@@ -41,6 +41,14 @@ def one_episode(name: str, seed: int, decomposition: str) -> dict:
         c = np.clip(0.5 * (np.trace(E[:3, :3]) - 1.0), -1.0, 1.0)
         row["dp_mm"] = float(np.linalg.norm(E[:3, 3]) * 1e3)
         row["dr_deg"] = math.degrees(math.acos(c))
+        # The chain of grasp 3 assumes the object did not move in hand b: its slip there, and
+        # each closing's disturbance of the holder, are what an error over the bound is checked
+        # against (docs/objects.md).
+        row["slip_mm"] = float(r.slip[0] * 1e3)
+        row["slip_deg"] = math.degrees(float(r.slip[1]))
+        row["disturbance_deg"] = [math.degrees(float(g.holder_disturbance[1]))
+                                  for g in r.grasps]
+        row["width_mm"] = [float(g.width * 1e3) for g in r.grasps]
     return row
 
 
@@ -62,7 +70,9 @@ def main() -> None:
         rows.append(row)
         print(f"  {row['part']} ({row['decomposition']}) seed {row['seed']}: {row['outcome']} "
               f"{row.get('dp_mm', math.nan):.4f} mm {row.get('dr_deg', math.nan):.4f} deg "
-              f"{row['message'][:120]}", file=sys.stderr, flush=True)
+              f"slip in b {row.get('slip_mm', math.nan):.3f} mm "
+              f"{row.get('slip_deg', math.nan):.3f} deg {row['message'][:160]}",
+              file=sys.stderr, flush=True)
 
     if args.workers > 0:
         ctx = multiprocessing.get_context("spawn")

@@ -25,6 +25,7 @@ matrix-vector products, unconditionally stable for any ``dt``.
 
 from __future__ import annotations
 
+import collections
 import math
 from dataclasses import dataclass, field
 
@@ -34,7 +35,7 @@ from scipy.spatial.transform import Rotation
 
 from sim.errors import AdmittanceParameterError
 
-__all__ = ["AdmittanceLaw", "AdmittanceParams", "AdmittanceState"]
+__all__ = ["AdmittanceLaw", "AdmittanceParams", "AdmittanceState", "RestWindow", "WrenchFilter"]
 
 
 def _as_matrix(value: object, name: str) -> np.ndarray:
@@ -231,3 +232,110 @@ class AdmittanceLaw:
             return np.linalg.solve(self.params.K, np.asarray(wrench, dtype=float))
         except np.linalg.LinAlgError as exc:
             raise AdmittanceParameterError("K is singular: no steady state") from exc
+
+
+class RestWindow:
+    """Has a signal come to rest: the mean rate of its last ``duration`` seconds below a limit.
+
+    The rest test of a closing grasp (``docs/simulation.md``, "Why closings did not converge").
+    The mean rate of the window is the least-squares slope of its samples against time: a steady
+    drift at rate ``r`` reads ``r`` exactly, while zero-mean jitter of amplitude ``A`` (a contact
+    manifold that changes its points, sensor noise) moves it by only about
+    ``A sqrt(12 / N) / duration`` for ``N`` samples, however fast the jitter's instantaneous
+    rate. A test on the instantaneous rate, by contrast, never fires under such jitter.
+
+    Args:
+        rate: ``(n,)`` largest mean rate per component that counts as rest (units of ``x``/s).
+        duration: Length of the window, s (> 0).
+
+    Raises:
+        AdmittanceParameterError: On a negative or non-finite rate or duration.
+    """
+
+    def __init__(self, rate: np.ndarray, duration: float) -> None:
+        r = np.asarray(rate, dtype=float)
+        if r.ndim != 1 or not np.all(np.isfinite(r)) or np.any(r < 0):
+            raise AdmittanceParameterError(f"rate must be a finite (n,) vector >= 0, got {rate!r}")
+        if not (math.isfinite(duration) and duration > 0):
+            raise AdmittanceParameterError(f"duration must be positive and finite, got "
+                                           f"{duration!r}")
+        self.rate = r
+        self.duration = float(duration)
+        self._t: collections.deque[float] = collections.deque()
+        self._x: collections.deque[np.ndarray] = collections.deque()
+        self.slope = np.full_like(r, np.inf)
+
+    def reset(self) -> None:
+        """Forget the samples (rest is counted again from the next :meth:`update`)."""
+        self._t.clear()
+        self._x.clear()
+        self.slope = np.full_like(self.rate, np.inf)
+
+    def update(self, t: float, x: np.ndarray, *, ready: bool = True) -> bool:
+        """Add the sample ``x`` (``(n,)``) at time ``t`` (s); True when at rest.
+
+        At rest: the samples span ``duration`` and the window's mean rate (:attr:`slope`,
+        ``(n,)``) is within ``rate`` in every component. ``ready=False`` (e.g. the fingers are
+        still moving towards their target) empties the window: rest is counted from the first
+        ready sample.
+        """
+        x = np.asarray(x, dtype=float)
+        if x.shape != self.rate.shape:
+            raise AdmittanceParameterError(f"sample must have shape {self.rate.shape}, got "
+                                           f"{x.shape}")
+        if not ready:
+            self.reset()
+            return False
+        self._t.append(float(t))
+        self._x.append(x.copy())
+        while self._t[-1] - self._t[1 if len(self._t) > 1 else 0] >= self.duration - 1e-12:
+            self._t.popleft()
+            self._x.popleft()
+        if self._t[-1] - self._t[0] < self.duration - 1e-12:
+            return False
+        T = np.asarray(self._t) - self._t[0]
+        X = np.asarray(self._x)
+        dT = T - T.mean()
+        self.slope = dT @ (X - X.mean(axis=0)) / float(dT @ dT)
+        return bool(np.all(np.abs(self.slope) <= self.rate))
+
+
+class WrenchFilter:
+    """First-order low-pass on the measured wrench, discretised exactly at the control period.
+
+    ``y_k = y_{k-1} + a (x_k - y_{k-1})`` with ``a = 1 - exp(-2 pi f_c dt)``: the zero-order-hold
+    discretisation of ``1 / (s / (2 pi f_c) + 1)``, cut-off ``f_c`` (-3 dB), unit gain at rest
+    (a constant wrench passes unchanged, so the admittance's steady state ``K^-1 f`` is kept). On
+    white noise of std ``sigma`` per sample the output's std is ``sigma sqrt(a / (2 - a))``
+    (:attr:`noise_gain`). ``cutoff_hz = 0`` passes the wrench through unchanged.
+
+    Args:
+        cutoff_hz: Cut-off frequency, Hz (>= 0; 0 disables the filter).
+        dt: Sample period, s (> 0).
+
+    Raises:
+        AdmittanceParameterError: On a negative or non-finite cut-off or period.
+    """
+
+    def __init__(self, cutoff_hz: float, dt: float) -> None:
+        if not (math.isfinite(cutoff_hz) and cutoff_hz >= 0):
+            raise AdmittanceParameterError(f"cutoff_hz must be finite and >= 0, got "
+                                           f"{cutoff_hz!r}")
+        if not (math.isfinite(dt) and dt > 0):
+            raise AdmittanceParameterError(f"dt must be a positive finite period, got {dt!r}")
+        self.cutoff_hz, self.dt = float(cutoff_hz), float(dt)
+        self.alpha = 1.0 if cutoff_hz == 0 else -math.expm1(-2.0 * math.pi * cutoff_hz * dt)
+        self._y: np.ndarray | None = None
+
+    @property
+    def noise_gain(self) -> float:
+        """Output std over input std for white input noise."""
+        return math.sqrt(self.alpha / (2.0 - self.alpha))
+
+    def update(self, wrench: np.ndarray) -> np.ndarray:
+        """Filter one sample, ``(6,)`` ``[torque N·m, force N]``; the first sets the state."""
+        x = np.asarray(wrench, dtype=float)
+        if self.alpha == 1.0:
+            return x
+        self._y = x.copy() if self._y is None else self._y + self.alpha * (x - self._y)
+        return self._y.copy()

@@ -18,7 +18,6 @@ All poses here are in the arm's base frame unless named otherwise; wrenches are
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 
 import mujoco
@@ -131,9 +130,14 @@ class Gripper:
         """Current pad distance, m (from the finger encoders)."""
         return float(2.0 * data.qpos[self.index.finger_qpos].mean())
 
+    @property
+    def setpoint_reached(self) -> bool:
+        """The moving setpoint has arrived at the travel target (the fingers may still move)."""
+        return self._setpoint is not None and abs(self._setpoint - self.travel_target) <= 1e-9
+
     def settled(self, data: mujoco.MjData, *, speed_tol: float = 1e-3) -> bool:
         """The setpoint has reached its target and the fingers have stopped."""
-        if self._setpoint is None or abs(self._setpoint - self.travel_target) > 1e-9:
+        if not self.setpoint_reached:
             return False
         return bool(np.all(np.abs(data.qvel[self.index.finger_dof]) < speed_tol))
 
@@ -234,17 +238,3 @@ class CartesianAdmittance:
         self.residual = float(np.linalg.norm(err))
         self.q_command = q
         return q
-
-    def converged(self, *, speed_tol: float = 2e-4, angular_tol: float = math.radians(0.05),
-                  axes: tuple[int, ...] = (0, 1, 2, 3, 4, 5)) -> bool:
-        """The compliant offset has come to rest along ``axes`` (m/s and rad/s tolerances).
-
-        ``axes`` index ``[omega, v]`` (0-2 rotation, 3-5 translation, TCP frame). A closed
-        flat-pad grasp fixes only the jaw-axis offset and the two tilts (``(0, 2, 4)``): along
-        the free directions the hand keeps yielding to whatever share of the object's weight it
-        carries, so only the pinned ones can come to rest.
-        """
-        v = self.state.velocity
-        rot = [i for i in axes if i < 3]
-        trans = [i for i in axes if i >= 3]
-        return bool(np.all(np.abs(v[trans]) < speed_tol) and np.all(np.abs(v[rot]) < angular_tol))

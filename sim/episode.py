@@ -42,7 +42,7 @@ from planning.errors import PlanningError
 from planning.parts import Part
 from planning.plan import RegraspPlan, UncertifiedPlanError
 from planning.ur_kinematics import URKinematics
-from sim.admittance import AdmittanceLaw, AdmittanceParams
+from sim.admittance import AdmittanceLaw, AdmittanceParams, RestWindow, WrenchFilter
 from sim.controller import CartesianAdmittance, Gripper, JointServo, external_wrench
 from sim.episode_setup import (
     motion_of,
@@ -217,14 +217,22 @@ class _Runner:
         R_base_desired = adm.T_base_desired[:3, :3]
         R_world_base = self.cell.T_world_base[arm][:3, :3]
         times, wrenches = [], []
-        rest_since: float | None = None
+        # Rest of the pinned offsets (and the opening) over a window, not of their instantaneous
+        # rates: the pad contacts change their points from step to step, and the wrench pulses
+        # that follow shake the rates without moving the conformed pose (docs/simulation.md).
+        pinned = list(PINNED) if admittance else []
+        rates = np.r_[[cfg.converge_angular_speed if i < 3 else cfg.converge_speed
+                       for i in pinned], cfg.finger_rest_speed]
+        rest = RestWindow(rates, cfg.converge_time)
+        wrench_filter = WrenchFilter(cfg.wrench_filter_hz, self.dt)
         t_end = self.data.time + cfg.close_timeout
         converged = False
         while self.data.time < t_end:
             w = self.wrench(arm)
             if admittance:
                 R_base_tcp = R_world_base.T @ self.jaw_measured(arm)[:3, :3]
-                servo.q_target = adm.update(w, R_base_desired.T @ R_base_tcp)
+                servo.q_target = adm.update(wrench_filter.update(w),
+                                            R_base_desired.T @ R_base_tcp)
                 if adm.residual > cfg.ik_tolerance:
                     raise _EpisodeFailedError(
                         Outcome.IK_FAILED,
@@ -233,27 +241,23 @@ class _Runner:
             self.step()
             times.append(self.data.time)
             wrenches.append(w)
-            at_rest = grip.settled(self.data) and (not admittance or adm.converged(
-                axes=PINNED, speed_tol=cfg.converge_speed,
-                angular_tol=cfg.converge_angular_speed))
-            if at_rest:
-                rest_since = self.data.time if rest_since is None else rest_since
-                if self.data.time - rest_since >= cfg.converge_time:
-                    converged = True
-                    break
-            else:
-                rest_since = None
+            x = np.r_[adm.state.offset[pinned], grip.opening(self.data)]
+            if rest.update(self.data.time, x, ready=grip.setpoint_reached):
+                converged = True
+                break
         if grip.opening(self.data) < expected_width - 3e-3 or self.pads_touching(arm) < 2:
             raise _EpisodeFailedError(Outcome.NO_CONTACT,
                            f"arm {arm!r} closed to {grip.opening(self.data) * 1e3:.2f} mm with "
                            f"{self.pads_touching(arm)} pad(s) on the object (expected "
                            f"{expected_width * 1e3:.2f} mm)")
         if admittance and not converged:
+            v = np.abs(rest.slope)
             raise _EpisodeFailedError(Outcome.ADMITTANCE_NOT_CONVERGED,
                            f"arm {arm!r}: admittance offset still moving after "
-                           f"{cfg.close_timeout} s (pinned rates "
-                           f"{np.abs(adm.state.velocity[list(PINNED)]).round(6).tolist()} "
-                           f"rad/s, rad/s, m/s; fingers settled: {grip.settled(self.data)})")
+                           f"{cfg.close_timeout} s (mean rates over the last "
+                           f"{cfg.converge_time} s: tilt x {v[0]:.2e} rad/s, tilt z "
+                           f"{v[1]:.2e} rad/s, jaw axis {v[2]:.2e} m/s, opening {v[3]:.2e} m/s; "
+                           f"finger target reached: {grip.setpoint_reached})")
         return np.array(times), np.array(wrenches).reshape(-1, 6), converged
 
 

@@ -57,15 +57,24 @@ class EpisodeConfig:
         inertia: Admittance virtual rotational inertia, kg·m².
         damping_ratio: Admittance damping ratio in translation.
         damping_ratio_rotation: Admittance damping ratio in rotation.
+        wrench_filter_hz: Cut-off of the first-order low-pass on the measured wrench before
+            the admittance law, Hz (:class:`sim.admittance.WrenchFilter`; 0: unfiltered). The
+            recorded ``GraspRecord.wrenches`` are the unfiltered readings.
         grip_force: Finger force limit while closed, N.
         finger_speed: Finger speed, m/s per finger.
         joint_speed: Peak joint speed of the planned motions, rad/s.
         min_motion_time: Shortest duration of a motion, s.
         settle_time: Wait after each motion and gripper action, s.
         close_timeout: Longest a closing may take before the outcome is decided, s.
-        converge_time: The admittance offset must stay at rest this long, s.
-        converge_speed: "At rest" along the jaw axis: offset speed below this, m/s.
-        converge_angular_speed: "At rest" in tilt: offset rate below this, rad/s.
+        converge_time: The closing is at rest when the mean rates (least-squares slopes) of
+            the pinned admittance offsets and of the finger opening over the last this many
+            seconds are below their limits (:class:`sim.admittance.RestWindow`), s.
+        converge_speed: "At rest" along the jaw axis: mean offset rate below this, m/s.
+        converge_angular_speed: "At rest" in tilt: mean offset rate below this, rad/s.
+        finger_rest_speed: "At rest" for the fingers: mean opening rate below this, m/s. A
+            part that closes tilted between the pads seats by turning, and the opening shrinks
+            at the turn rate times the pad's lever: 5e-5 m/s is a turn of about 0.14 deg/s on a
+            21 mm pad, under ``converge_angular_speed`` (docs/simulation.md).
         slip_position: Largest object motion in the holding hand that is not a slip, m.
         slip_rotation: Largest object rotation in the holding hand that is not a slip, rad.
         contact: Solver and contact settings of the scene.
@@ -103,6 +112,7 @@ class EpisodeConfig:
     inertia: float = 0.01
     damping_ratio: float = 3.0
     damping_ratio_rotation: float = 10.0
+    wrench_filter_hz: float = 0.0
     grip_force: float = 40.0
     finger_speed: float = 0.05
     joint_speed: float = 1.5
@@ -112,6 +122,7 @@ class EpisodeConfig:
     converge_time: float = 0.1
     converge_speed: float = 2e-4
     converge_angular_speed: float = math.radians(0.2)
+    finger_rest_speed: float = 5e-5
     slip_position: float = 1e-3
     slip_rotation: float = math.radians(0.5)
     contact: ContactSettings = field(default_factory=ContactSettings)

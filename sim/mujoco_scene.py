@@ -76,6 +76,14 @@ class ContactSettings:
             mass and inertia are those of the whole mesh at this density.
         object_decomposition: Convex decomposition of the object's collision geometry
             (:func:`sim.convex.convex_parts`): ``"auto"``, ``"exact"`` or ``"coacd"``.
+        native_ccd: MuJoCo's native convex collision (GJK/EPA with polytope multi-contact,
+            the default) rather than libccd's MPR with perturbation multi-contact (``False``).
+            Measured in the cell (``docs/simulation.md``, "Why closings did not converge"): the
+            native multi-contact now and then returns one or two points instead of the four
+            corners of a pad lying flat on a face, for one to three steps, which shakes the
+            admittance without moving the grasp; libccd keeps four or five points but its
+            approximate contact normals tilt the conformed grasps by 0.02–0.06 deg instead of
+            0.001–0.004 deg. The closing's rest test tolerates the first, not the second.
     """
 
     timestep: float = 1e-3
@@ -91,6 +99,7 @@ class ContactSettings:
     solimp: tuple[float, float, float, float, float] = (0.99, 0.999, 5e-4, 0.5, 2.0)
     object_density: float = 2700.0
     object_decomposition: str = "auto"
+    native_ccd: bool = True
 
     def __post_init__(self) -> None:
         if not (0 < self.timestep <= 0.01):
@@ -170,11 +179,13 @@ def _contact_attrs(el: ET.Element, s: ContactSettings, bits: tuple[int, int], *,
 def _header(model: str, s: ContactSettings) -> tuple[ET.Element, ET.Element, ET.Element]:
     root = ET.Element("mujoco", model=model)
     ET.SubElement(root, "compiler", angle="radian", autolimits="true")
-    ET.SubElement(
+    option = ET.SubElement(
         root, "option", timestep=repr(s.timestep), integrator=s.integrator, cone=s.cone,
         impratio=repr(s.impratio), noslip_iterations=str(s.noslip_iterations),
         iterations=str(s.solver_iterations), tolerance="1e-10",
     )
+    if not s.native_ccd:
+        ET.SubElement(option, "flag", nativeccd="disable")
     visual = ET.SubElement(root, "visual")
     ET.SubElement(visual, "quality", shadowsize="1024")
     ET.SubElement(visual, "global", offwidth="1280", offheight="960")

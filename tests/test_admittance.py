@@ -4,7 +4,13 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from sim.admittance import AdmittanceLaw, AdmittanceParams, AdmittanceState
+from sim.admittance import (
+    AdmittanceLaw,
+    AdmittanceParams,
+    AdmittanceState,
+    RestWindow,
+    WrenchFilter,
+)
 from sim.errors import AdmittanceParameterError
 
 
@@ -148,3 +154,72 @@ def test_bad_period_and_wrench_are_rejected():
         AdmittanceLaw(params, 0.0)
     with pytest.raises(AdmittanceParameterError, match="wrench"):
         AdmittanceLaw(params, 1e-3).step(AdmittanceState(), np.array([np.nan] * 6))
+
+
+def _rest_time(window, t, x, ready=None):
+    """First time at which ``window`` reports rest on the samples ``x`` at times ``t``."""
+    for i, (ti, xi) in enumerate(zip(t, x, strict=True)):
+        if window.update(ti, xi, ready=True if ready is None else ready[i]):
+            return ti
+    return None
+
+
+def test_rest_window_separates_a_drift_from_its_rate_limit():
+    t = np.arange(0, 1.0, 1e-3)
+    # A steady drift just under the rate is at rest after one window; just over, never.
+    slow = RestWindow(np.array([1e-3]), 0.1)
+    assert _rest_time(slow, t, (0.99e-3 * t)[:, None]) == pytest.approx(0.1, abs=1e-9)
+    fast = RestWindow(np.array([1e-3]), 0.1)
+    assert _rest_time(fast, t, (1.01e-3 * t)[:, None]) is None
+
+
+def test_rest_window_ignores_zero_mean_jitter_and_counts_from_ready():
+    t = np.arange(0, 1.0, 1e-3)
+    # Zero-mean jitter whose instantaneous rate (0.5 m/s) is 5000 times the limit: at rest, one
+    # window after the fingers are ready.
+    x = (4e-5 * np.sign(np.sin(2 * np.pi * 50 * t + 0.1)))[:, None]
+    w = RestWindow(np.array([1e-3]), 0.1)
+    assert _rest_time(w, t, x, ready=t >= 0.3) == pytest.approx(0.4, abs=1.5e-3)
+    assert abs(w.slope[0]) < 1e-3
+    # A jump is motion: no rest until the window has (almost) left it behind.
+    w = RestWindow(np.array([1e-3]), 0.1)
+    jump = np.where(t >= 0.05, 5e-4, 0.0)[:, None]
+    assert 0.13 < _rest_time(w, t, jump) <= 0.151
+
+
+def test_rest_window_rejects_bad_input():
+    with pytest.raises(AdmittanceParameterError, match="rate"):
+        RestWindow(np.array([-1.0]), 0.1)
+    with pytest.raises(AdmittanceParameterError, match="duration"):
+        RestWindow(np.array([1.0]), 0.0)
+    with pytest.raises(AdmittanceParameterError, match="shape"):
+        RestWindow(np.array([1.0, 1.0]), 0.1).update(0.0, np.zeros(3))
+
+
+def test_wrench_filter_step_response_gain_and_bandwidth():
+    dt, fc = 1e-3, 10.0
+    f = WrenchFilter(fc, dt)
+    a = 1.0 - math.exp(-2 * math.pi * fc * dt)
+    f.update(np.zeros(6))
+    y = np.array([f.update(np.ones(6))[3] for _ in range(500)])
+    # Exact discretisation: the step response is 1 - (1 - a)^k, and a constant passes unchanged.
+    assert np.allclose(y, 1.0 - (1.0 - a) ** np.arange(1, 501), atol=1e-12)
+    # A sinusoid at the cut-off comes out at -3 dB (1/sqrt(2), to the discretisation's 1e-3).
+    t = np.arange(0, 2.0, dt)
+    g = WrenchFilter(fc, dt)
+    out = np.array([g.update(np.full(6, math.sin(2 * math.pi * fc * ti)))[0] for ti in t])
+    assert np.max(np.abs(out[1000:])) == pytest.approx(1 / math.sqrt(2), rel=2e-2)
+    # White noise: the output's std is the documented noise gain.
+    rng = np.random.default_rng(0)
+    h = WrenchFilter(fc, dt)
+    noise = np.array([h.update(x) for x in rng.normal(size=(40000, 6))])[1000:]
+    assert np.std(noise) == pytest.approx(h.noise_gain, rel=0.05)
+
+
+def test_wrench_filter_off_passes_the_wrench_unchanged_and_rejects_bad_input():
+    w = np.arange(6.0)
+    assert np.array_equal(WrenchFilter(0.0, 1e-3).update(w), w)
+    with pytest.raises(AdmittanceParameterError, match="cutoff"):
+        WrenchFilter(-1.0, 1e-3)
+    with pytest.raises(AdmittanceParameterError, match="dt"):
+        WrenchFilter(5.0, 0.0)

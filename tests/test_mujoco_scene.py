@@ -141,8 +141,8 @@ def test_gravity_compensated_wrench_is_zero_without_contact(lbar_model):
         assert np.abs(data.qpos[ix.qpos] - cell.q_home[arm]).max() < 1e-6
 
 
-def _hold_creep(obj, settings, seconds=1.0, grip=40.0):
-    """Object motion in a mocap hand over ``seconds`` after closing: (mm, deg)."""
+def _hold_creep(obj, settings, seconds=1.0, grip=40.0, start=0.0):
+    """Object motion in a mocap hand from ``start`` to ``start + seconds`` after closing."""
     T_og = paper_grasps("l_bar")[0]
     model = mujoco.MjModel.from_xml_string(
         floating_hand_xml(obj, np.eye(4), T_og, settings=settings))
@@ -150,24 +150,40 @@ def _hold_creep(obj, settings, seconds=1.0, grip=40.0):
     ix = SceneIndex.of(model, "h_", arm=False)
     body = model.body("object").id
     data.qpos[ix.finger_qpos] = 0.02
-    n_close, n_hold = round(0.4 / settings.timestep), round(seconds / settings.timestep)
+    n0 = round((0.4 + start) / settings.timestep)
+    n1 = n0 + round(seconds / settings.timestep)
     rel = []
-    for i in range(n_close + n_hold):
+    for i in range(n1):
         data.ctrl[ix.finger_ctrl] = -grip
         mujoco.mj_step(model, data)
-        if i in (n_close - 1, n_close + n_hold - 1):
+        if i in (n0 - 1, n1 - 1):
             rel.append(np.linalg.inv(body_pose(data, ix.hand_body)) @ body_pose(data, body))
     E = np.linalg.inv(rel[0]) @ rel[1]
     return np.linalg.norm(E[:3, 3]) * 1e3, np.degrees(Rotation.from_matrix(E[:3, :3]).magnitude())
 
 
 def test_noslip_removes_the_creep_of_a_held_object(lbar_model):
+    # The soft pad contacts settle by about a micrometre in the first second after closing;
+    # creep is what continues after that (docs/simulation.md, "Contact settings, measured").
     chosen = ContactSettings()
-    creep_mm, creep_deg = _hold_creep(lbar_model, chosen)
-    assert creep_mm < 1e-3 and creep_deg < 1e-3
+    settle_mm, settle_deg = _hold_creep(lbar_model, chosen)
+    creep_mm, creep_deg = _hold_creep(lbar_model, chosen, start=1.0)
+    assert settle_mm < 2e-3 and settle_deg < 2e-3
+    assert creep_mm < 5e-4 and creep_deg < 5e-4
     without = dataclasses.replace(chosen, noslip_iterations=0)
-    bad_mm, bad_deg = _hold_creep(lbar_model, without)
+    bad_mm, bad_deg = _hold_creep(lbar_model, without, start=1.0)
     assert bad_mm > 0.02 and bad_deg > 0.01
+
+
+def test_collision_back_end_is_native_by_default_and_libccd_on_request(lbar_model):
+    T_og = paper_grasps("l_bar")[0]
+    bit = int(mujoco.mjtDisableBit.mjDSBL_NATIVECCD)
+    for native in (True, False):
+        xml = floating_hand_xml(lbar_model, np.eye(4), T_og,
+                                settings=ContactSettings(native_ccd=native))
+        model = mujoco.MjModel.from_xml_string(xml)
+        assert bool(model.opt.disableflags & bit) is (not native)
+    assert ContactSettings().native_ccd
 
 
 def test_bad_contact_settings_are_rejected():
