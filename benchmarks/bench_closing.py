@@ -24,9 +24,9 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 import numpy as np
 
+from sim.mujoco.contact import ContactSettings
 from sim.mujoco.episode import run_episode
 from sim.mujoco.error_model import ErrorModel
-from sim.mujoco.scene import ContactSettings
 
 #: The test configuration of tests/test_episode.py (faster joints, shorter settling).
 FAST = {"joint_speed": 2.5, "settle_time": 0.1, "min_motion_time": 0.2}

@@ -25,7 +25,7 @@ def clik(kin: URKinematics, T_target: np.ndarray, q0: np.ndarray, *, iters: int 
          damping: float = 1e-3, step: float = 0.5,
          tol: float = 1e-6) -> tuple[np.ndarray, bool]:
     """Damped least squares on the body-frame log error of the TCP (pinocchio's CLIK example)."""
-    model, data, frame = kin.model, kin.model.createData(), kin.tcp_frame
+    model, data, frame = kin.model, kin.model.createData(), kin.grasp_frame
     target = pin.SE3(T_target)
     q = q0.copy()
     for _ in range(iters):
@@ -52,15 +52,15 @@ def main() -> None:
     rng = np.random.default_rng(0)
     kin = URKinematics(gripper=HandE())
     q = rng.uniform(UR3E.lower, UR3E.upper, size=(args.poses, 6))
-    T = kin.fk_tcp(q)
+    T = kin.fk_grasp(q)
 
-    kin.ik_tcp(T[:10])
+    kin.ik_grasp(T[:10])
     best = np.inf
     for _ in range(5):
         t0 = time.perf_counter()
-        sol, valid = kin.ik_tcp(T)
+        sol, valid = kin.ik_grasp(T)
         best = min(best, time.perf_counter() - t0)
-    err = np.abs(kin.fk_tcp(sol) - T[:, None]).max(axis=(-1, -2))
+    err = np.abs(kin.fk_grasp(sol) - T[:, None]).max(axis=(-1, -2))
     ok = (valid & (err < 1e-9)).any(axis=1)
     analytic_rate = args.poses / best
     branches = valid.sum(axis=1).mean()
@@ -68,7 +68,7 @@ def main() -> None:
     n1 = min(args.clik_poses, args.poses)
     t0 = time.perf_counter()
     for k in range(n1):
-        kin.ik_tcp(T[k])
+        kin.ik_grasp(T[k])
     single_rate = n1 / (time.perf_counter() - t0)
 
     q_home = np.array([0.0, -np.pi / 2, np.pi / 2, -np.pi / 2, -np.pi / 2, 0.0])
@@ -79,7 +79,7 @@ def main() -> None:
         clik_ok += success
     clik_rate = n1 / (time.perf_counter() - t0)
     # The baseline's favourable case: targets within 0.5 rad per joint of its seed.
-    T_near = kin.fk_tcp(q_home + rng.uniform(-0.5, 0.5, size=(n1, 6)))
+    T_near = kin.fk_grasp(q_home + rng.uniform(-0.5, 0.5, size=(n1, 6)))
     t0 = time.perf_counter()
     near_ok = sum(clik(kin, T_near[k], q_home)[1] for k in range(n1))
     near_rate = n1 / (time.perf_counter() - t0)

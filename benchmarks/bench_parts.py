@@ -28,8 +28,8 @@ NEW_PARTS = ("t_bar", "hex_prism", "z_bracket", "stepped_block", "rounded_bracke
 
 
 def one_episode(name: str, seed: int, decomposition: str) -> dict:
+    from sim.mujoco.contact import ContactSettings
     from sim.mujoco.episode import run_episode
-    from sim.mujoco.scene import ContactSettings
 
     t = time.perf_counter()
     r = run_episode(name, seed=seed, contact=ContactSettings(object_decomposition=decomposition))

@@ -1,6 +1,6 @@
 """A parallel gripper is symmetric: which of a jaw's two readings is the one the plan meant.
 
-The jaw frame turned 180 deg about its approach axis, ``T_ref_grasp @ FLIP`` with
+The grasp frame turned 180 deg about its approach axis, ``T_ref_grasp @ FLIP`` with
 ``FLIP = diag(-1, -1, 1, 1)``, is the same physical grasp: the two pad planes swap, the set of
 planes does not change. A wrist can report either. The pinned coordinates alone cannot always
 tell them apart: for three orthogonal jaw axes, turning two of the three readings gives another
@@ -30,7 +30,7 @@ from estimator.types import GraspObservation
 
 __all__ = ["FLIP", "maybe_turned", "readings_agree", "resolve_symmetry"]
 
-#: ``T @ FLIP`` is the jaw frame turned 180 deg about its approach (z) axis: the same grasp.
+#: ``T @ FLIP`` is the grasp frame turned 180 deg about its approach (z) axis: the same grasp.
 FLIP = np.diag([-1.0, -1.0, 1.0, 1.0])
 FLIP.setflags(write=False)
 _F3 = FLIP[:3, :3]

@@ -5,7 +5,7 @@ Pipeline, each stage counted so that an empty result says where the candidates w
 1. seeded surface samples ``p`` with outward face normal ``n1``;
 2. a ray from just inside ``p`` along ``-n1``; its first exit ``q`` (normal ``n2``) must be
    antiparallel within ``angle_tol``, no wider than the stroke, with the midpoint inside;
-3. the jaw frame is centred between ``p`` and ``q`` with ``y = normalize(n2 - n1)`` and turned
+3. the grasp frame is centred between ``p`` and ``q`` with ``y = normalize(n2 - n1)`` and turned
    about ``y`` in ``n_rotations`` steps from a direction along the contact facet's longest
    boundary edge (so rectangular faces are met square-on);
 4. both pad footprints (``pad_width x pad_height`` plus ``pad_margin`` each side, sampled at
@@ -161,7 +161,7 @@ def finger_sweep_boxes(
         contact_gap: Gap between each face and its swept finger box, m.
 
     Returns:
-        ``[body, finger_left, finger_right]`` in the jaw frame; each finger box spans
+        ``[body, finger_left, finger_right]`` in the grasp frame; each finger box spans
         ``|y|`` from ``width/2 + contact_gap`` to the outer face of the open finger.
     """
     opening = min(width + 2.0 * clearance, gripper.stroke)
@@ -421,7 +421,7 @@ def _collision_free(mesh, rays, gripper, cfg, T_all, widths, pair_of):
 def _fingers_near_surface(mesh, T_all, T_box, half, widths, pair_of, gap) -> np.ndarray:
     """``(N, 2) bool``: some triangle may reach each finger box (False: none can).
 
-    A finger box lies beyond the plane ``|y| = width/2 + gap`` of the jaw frame; a triangle
+    A finger box lies beyond the plane ``|y| = width/2 + gap`` of the grasp frame; a triangle
     whose three vertices are all on the object side of that plane cannot meet it, nor can one
     whose bounding box misses a sphere holding the fingers at every rotation about ``y``.
     This skips the BVH query, costly on fine meshes where many small triangles sit right

@@ -173,13 +173,13 @@ class DualArmCell:
         """The per-arm kinematics (base frame) shared by both arms."""
         return self._kin
 
-    def fk_tcp(self, arm: str, q: np.ndarray) -> np.ndarray:
-        """``(..., 4, 4)`` jaw-frame poses in the world for ``(..., 6)`` joint angles of ``arm``."""
-        return self.T_world_base[arm] @ self._kin.fk_tcp(q)
+    def fk_grasp(self, arm: str, q: np.ndarray) -> np.ndarray:
+        """``(..., 4, 4)`` grasp-frame poses in the world for ``(..., 6)`` angles of ``arm``."""
+        return self.T_world_base[arm] @ self._kin.fk_grasp(q)
 
-    def ik_tcp(self, arm: str, T_world_grasp: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def ik_grasp(self, arm: str, T_world_grasp: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Analytic IK of world jaw poses ``(N, 4, 4)`` for ``arm``: ``(N, 8, 6)``, ``(N, 8)``."""
-        return self._kin.ik_tcp(self._T_base_world[arm] @ np.asarray(T_world_grasp))
+        return self._kin.ik_grasp(self._T_base_world[arm] @ np.asarray(T_world_grasp))
 
     def body_poses(self, arm: str, state: ArmState) -> np.ndarray:
         """``(10, 4, 4)`` world poses of the link bodies, then the left and right finger."""

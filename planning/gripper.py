@@ -5,7 +5,7 @@ pad footprint test, and the MuJoCo model that the simulation builds. All lengths
 
 Grasp frame: origin at the centre between the pads, the y axis (``T[:3, 1]``) the opening axis,
 the z axis (``T[:3, 2]``) the approach direction (from the hand towards the object), x = y × z.
-The pads are the planes ``y = ±width/2``; the flange sits at ``z = -tcp_offset``.
+The pads are the planes ``y = ±width/2``; the flange sits at ``z = -grasp_offset``.
 """
 
 from __future__ import annotations
@@ -22,12 +22,12 @@ __all__ = ["Box", "HandE"]
 
 @dataclass(frozen=True)
 class Box:
-    """A named box of the gripper, in the jaw frame.
+    """A named box of the gripper, in the grasp frame.
 
     Attributes:
         name: ``"body"``, ``"finger_left"`` (the ``-y`` finger) or ``"finger_right"``.
         half_extents: ``(3,) float``, metres, half sizes along the box's own axes.
-        T_grasp_box: ``(4, 4) float``, pose of the box centre in the jaw frame (metres).
+        T_grasp_box: ``(4, 4) float``, pose of the box centre in the grasp frame (metres).
     """
 
     name: str
@@ -41,7 +41,7 @@ class HandE:
 
     Defaults follow the Hand-E data sheet where it gives a number (stroke, mass, grip force)
     and a measured-by-ruler guess elsewhere (finger boxes). The pad is the flat inner face of
-    each finger, centred on the jaw frame's ``x``/``z`` origin.
+    each finger, centred on the grasp frame's ``x``/``z`` origin.
 
     Attributes:
         stroke: Maximum distance between the pads, m (Hand-E: 0–50 mm).
@@ -50,7 +50,7 @@ class HandE:
         finger_thickness: Finger size along the opening (``y``) axis, m.
         finger_length: Finger size along the approach axis, from the body to the tip, m.
         body_size: ``(x, y, z)`` size of the gripper body box, m.
-        tcp_offset: Distance from the flange to the jaw frame origin along the approach axis, m.
+        grasp_offset: Distance from the flange to the grasp frame origin along the approach axis, m.
         body_mass: Mass of the gripper body, kg.
         finger_mass: Mass of one finger, kg.
         max_force: Maximum grip force, N.
@@ -63,7 +63,7 @@ class HandE:
     finger_thickness: float = 0.008
     finger_length: float = 0.045
     body_size: tuple[float, float, float] = (0.075, 0.090, 0.1155)
-    tcp_offset: float = 0.150
+    grasp_offset: float = 0.150
     body_mass: float = 0.86
     finger_mass: float = 0.038
     max_force: float = 185.0
@@ -71,7 +71,7 @@ class HandE:
 
     def __post_init__(self) -> None:
         for name in ("stroke", "pad_width", "pad_height", "finger_thickness", "finger_length",
-                     "tcp_offset", "body_mass", "finger_mass", "max_force", "min_force"):
+                     "grasp_offset", "body_mass", "finger_mass", "max_force", "min_force"):
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0):
                 raise ConfigError(f"HandE.{name} must be a positive finite number, got {value!r}")
@@ -92,7 +92,7 @@ class HandE:
 
     @property
     def fingertip_z(self) -> float:
-        """Approach coordinate of the fingertips in the jaw frame, m."""
+        """Approach coordinate of the fingertips in the grasp frame, m."""
         return 0.5 * self.pad_height
 
     @property
@@ -102,9 +102,9 @@ class HandE:
 
     @property
     def T_flange_grasp(self) -> np.ndarray:
-        """``(4, 4) float``: pose of the jaw frame in the flange frame (metres)."""
+        """``(4, 4) float``: pose of the grasp frame in the flange frame (metres)."""
         T = np.eye(4)
-        T[2, 3] = self.tcp_offset
+        T[2, 3] = self.grasp_offset
         return T
 
     def inflated(self, clearance: float) -> HandE:
@@ -128,7 +128,7 @@ class HandE:
         )
 
     def boxes(self, width: float) -> list[Box]:
-        """The gripper's collision boxes at an opening ``width``, in the jaw frame.
+        """The gripper's collision boxes at an opening ``width``, in the grasp frame.
 
         Args:
             width: Distance between the pads, m, within ``[0, stroke]``.

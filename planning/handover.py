@@ -7,7 +7,7 @@ candidate handover object poses and IK branches, and returns the first plan whos
 configuration and every joint-space motion between them is collision free. Single-arm results
 for a (arm, grasp, handover pose) node are cached, so a node that failed once is skipped.
 
-Every configuration is exact analytic IK: ``cell.fk_tcp(arm, q_grasp) == T_world_object @
+Every configuration is exact analytic IK: ``cell.fk_grasp(arm, q_grasp) == T_world_object @
 T_object_grasp`` to rounding.
 
 The configuration, the plan and the error (:class:`~planning.plan.HandoverConfig`,
@@ -100,7 +100,7 @@ def check_motion(
     qs = (1.0 - s) * motion.q_from + s * motion.q_to
     T_obj = motion.T_world_object
     if motion.carrying is not None:
-        T_obj = cell.fk_tcp(motion.arm, qs) @ se3.inverse(motion.carrying.T_object_grasp)
+        T_obj = cell.fk_grasp(motion.arm, qs) @ se3.inverse(motion.carrying.T_object_grasp)
     holder = motion.arm if motion.carrying is not None else (
         motion.other if motion.other_holds is not None else None)
     hit = cell.path_collision(
@@ -150,7 +150,7 @@ class _PoseNodes:
         self.search, self.arm, self.T_obj, self.on_table = search, arm, T_obj, on_table
         T_grasp = T_obj @ g.T_object_grasp
         T_back = _offset_z(T_grasp, -search.cfg.approach_distance)
-        q, valid = search.cell.ik_tcp(arm, np.concatenate([T_grasp, T_back]))
+        q, valid = search.cell.ik_grasp(arm, np.concatenate([T_grasp, T_back]))
         P = len(T_obj)
         self.q_g, self.q_b, self.valid = q[:P], q[P:], valid[:P] & valid[P:]
         self.width = search.width_open(g, pick=on_table)
@@ -358,7 +358,7 @@ class _Search:
         w1 = self.width_open(g1, pick=True)
         for n1 in self.nodes(A, g1, "table")[0]:
             self._tick()
-            lifts = self.cell.ik_tcp(A, (self.T_lift @ g1.T_object_grasp)[None])
+            lifts = self.cell.ik_grasp(A, (self.T_lift @ g1.T_object_grasp)[None])
             q_lift = _same_branch(lifts, n1.q_grasp, self.cfg.max_branch_jump, self.cell)
             if q_lift is None:
                 self.fails["ik"] += 1

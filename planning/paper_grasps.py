@@ -27,7 +27,7 @@ PAPER_OBJECTS = ("l_bar", "diamond_l")
 
 
 def jaw_frame(center: np.ndarray, axis: np.ndarray, approach: np.ndarray) -> np.ndarray:
-    """``(4, 4)`` jaw frame at ``center`` with opening ``axis`` and ``approach`` direction.
+    """``(4, 4)`` grasp frame at ``center`` with opening ``axis`` and ``approach`` direction.
 
     Args:
         center: ``(3,) float``, metres, the point midway between the pads.

@@ -9,7 +9,7 @@ Kinematic structure (standard DH, UR convention): the body of joint ``i`` sits a
 frame of body ``i`` is ``F_{i-1} Rz(q_i)`` and the product of the six reproduces
 ``prod_i Rz(q_i) A_i`` once the hand body is placed at ``A_6``. The hand body frame *is* the
 flange (DH tool frame of joint 6); the site ``<prefix>ft`` sits at its origin for a wrist
-force/torque sensor and ``<prefix>tcp`` at the jaw frame ``T_flange_grasp``.
+force/torque sensor and ``<prefix>grasp`` at the grasp frame ``T_flange_grasp``.
 
 Pinocchio caveat: ``pin.buildModelFromMJCF`` reads only the first top-level body and ignores the
 pose of a jointless root body, so :func:`arm_mjcf` wraps the arm in the root body
@@ -227,8 +227,8 @@ def _hand(parent: ET.Element, prefix: str, gripper: HandE, T_wrist3_flange: np.n
     _box_inertial(hand, gripper.body_mass, body.half_extents, T_flange_body[:3, 3])
     ET.SubElement(hand, "site", name=prefix + "ft", pos="0 0 0", size="0.01")
     ET.SubElement(hand, "site", name=prefix + "flange", pos="0 0 0", size="0.005")
-    tcp = ET.SubElement(hand, "site", name=prefix + "tcp", size="0.005")
-    _pose_attrs(tcp, T_flange_grasp)
+    grasp = ET.SubElement(hand, "site", name=prefix + "grasp", size="0.005")
+    _pose_attrs(grasp, T_flange_grasp)
     geom = ET.SubElement(
         hand, "geom", name=prefix + "hand_body", type="box", size=_fmt(body.half_extents),
         rgba="0.2 0.2 0.2 1",

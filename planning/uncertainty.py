@@ -11,7 +11,7 @@ placement draw it). :class:`PlacementBelief` holds it in one of two forms:
   corners, the six face centres and uniform interior samples; the corners are the extreme poses.
 
 Propagation (the conformance model of :mod:`sim.kinematic`, applied to every sample). Write
-``Delta_k = T_planned-jaw_commanded-jaw`` for grasp ``k`` in its planned jaw frame. A flat-pad
+``Delta_k = T_planned-jaw_commanded-jaw`` for grasp ``k`` in its planned grasp frame. A flat-pad
 grasp removes the pinned part of ``Delta_k`` (tilt of the jaw axis ``omega_x, omega_z`` and the
 offset along it ``v_y``): the receiving hand (admittance) or the object (grasp 1, position
 control, object pushed over the table) moves until the pads lie on the faces, and what is left is
@@ -135,7 +135,7 @@ def conform(delta: np.ndarray) -> np.ndarray:
     """The free part of relative jaw poses: what a flat-pad grasp cannot remove.
 
     Args:
-        delta: ``(N, 4, 4)`` commanded jaw in the planned jaw frame, m.
+        delta: ``(N, 4, 4)`` commanded jaw in the planned grasp frame, m.
 
     Returns:
         ``(N, 4, 4)``: the rotation about the jaw y axis and the translation in the pad plane
@@ -212,7 +212,7 @@ class RobustChecker:
         self._boxes: dict[tuple[float, float], list[tuple[coal.Box, np.ndarray, float]]] = {}
 
     def boxes(self, width: float, sweep: float) -> list[tuple[coal.Box, np.ndarray, float]]:
-        """Gripper boxes in the jaw frame; the fingers swept back by ``sweep`` along ``-z``.
+        """Gripper boxes in the grasp frame; the fingers swept back by ``sweep`` along ``-z``.
 
         Memoised: a search asks for the same few widths thousands of times.
         """
@@ -302,7 +302,7 @@ def step_check(checker: RobustChecker, grasp: Grasp, delta: np.ndarray, width_op
     Args:
         checker: The object's :class:`RobustChecker`.
         grasp: The planned grasp ``G`` (object frame).
-        delta: ``(N, 4, 4)`` commanded jaw in the planned jaw frame for each sample.
+        delta: ``(N, 4, 4)`` commanded jaw in the planned grasp frame for each sample.
         width_open: Finger opening on the approach, m.
         holder: For a handover, the holding grasp and its ``(N, 4, 4)`` free part.
 

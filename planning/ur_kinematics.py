@@ -202,14 +202,14 @@ class URKinematics:
     """One UR arm with its gripper: pinocchio model, FK of flange and TCP, analytic IK.
 
     Args:
-        gripper: The gripper (its ``T_flange_grasp`` defines the TCP = jaw frame).
+        gripper: The gripper (its ``T_flange_grasp`` defines the TCP = grasp frame).
         params: DH parameters and joint data.
 
     Attributes:
         gripper: The gripper.
         params: DH parameters.
         model: Pinocchio model of the arm only (fingers locked), 6 DoF, base frame = universe.
-        tcp_frame: Pinocchio frame id of the site ``tcp`` (jaw frame).
+        grasp_frame: Pinocchio frame id of the site ``grasp`` (the grasp frame).
         flange_frame: Pinocchio frame id of the site ``flange``.
     """
 
@@ -218,7 +218,7 @@ class URKinematics:
         self.params = params
         self.model = _build_pinocchio_model(self.gripper, params)
         self._data = self.model.createData()
-        self.tcp_frame = self.model.getFrameId("tcp")
+        self.grasp_frame = self.model.getFrameId("grasp")
         self.flange_frame = self.model.getFrameId("flange")
         self._T_flange_grasp = self.gripper.T_flange_grasp
         self._T_grasp_flange = se3.inverse(self._T_flange_grasp)
@@ -227,12 +227,12 @@ class URKinematics:
         """``(..., 4, 4)`` flange poses (base frame, m) of ``(..., 6)`` joint angles (DH, numpy)."""
         return dh_fk(q, self.params)
 
-    def fk_tcp(self, q: np.ndarray) -> np.ndarray:
-        """``(..., 4, 4)`` jaw-frame poses (base frame, m) of ``(..., 6)`` joint angles."""
+    def fk_grasp(self, q: np.ndarray) -> np.ndarray:
+        """``(..., 4, 4)`` grasp-frame poses (base frame, m) of ``(..., 6)`` joint angles."""
         return dh_fk(q, self.params) @ self._T_flange_grasp
 
-    def fk_pinocchio(self, q: np.ndarray, *, frame: str = "tcp") -> np.ndarray:
-        """``(4, 4)`` pose of a pinocchio frame (``"tcp"``, ``"flange"``, a body name) at ``q``."""
+    def fk_pinocchio(self, q: np.ndarray, *, frame: str = "grasp") -> np.ndarray:
+        """``(4, 4)`` pose of a pinocchio frame (``"grasp"``, ``"flange"``, a body) at ``q``."""
         pin.framesForwardKinematics(self.model, self._data, np.asarray(q, dtype=float))
         return self._data.oMf[self.model.getFrameId(frame)].homogeneous.copy()
 
@@ -240,15 +240,15 @@ class URKinematics:
         """Analytic IK of flange poses; see :func:`ur_ik` for shapes."""
         return ur_ik(T_base_flange, self.params)
 
-    def ik_tcp(self, T_base_grasp: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Analytic IK of jaw-frame poses: ``(N, 4, 4)`` in, ``(N, 8, 6)`` and ``(N, 8)`` out."""
+    def ik_grasp(self, T_base_grasp: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Analytic IK of grasp-frame poses: ``(N, 4, 4)`` in, ``(N, 8, 6)`` and ``(N, 8)`` out."""
         return ur_ik(np.asarray(T_base_grasp) @ self._T_grasp_flange, self.params)
 
-    def ik_tcp_single(self, T_base_grasp: np.ndarray) -> np.ndarray:
-        """All valid IK branches of one jaw-frame pose.
+    def ik_grasp_single(self, T_base_grasp: np.ndarray) -> np.ndarray:
+        """All valid IK branches of one grasp-frame pose.
 
         Args:
-            T_base_grasp: ``(4, 4)`` jaw-frame pose in the base frame, metres.
+            T_base_grasp: ``(4, 4)`` grasp-frame pose in the base frame, metres.
 
         Returns:
             ``(k, 6)`` joint angles (rad) of the ``k >= 1`` valid branches.
@@ -258,7 +258,7 @@ class URKinematics:
                 distance from the shoulder and the arm's reach.
         """
         T = np.asarray(T_base_grasp, dtype=float)
-        q, valid = self.ik_tcp(T)
+        q, valid = self.ik_grasp(T)
         if valid.any():
             return q[valid]
         T_flange = T @ self._T_grasp_flange

@@ -93,7 +93,7 @@ class KinematicTrial:
 
 
 def free_part(E: np.ndarray) -> np.ndarray:
-    """The motion a grasp cannot see in a relative jaw pose ``E`` (jaw frame, metres).
+    """The motion a grasp cannot see in a relative jaw pose ``E`` (grasp frame, metres).
 
     Returns ``(4, 4)``: the twist of ``E``'s rotation about the jaw axis y and its translation in
     the pad plane (x, z); its logarithm has ``omega_x = omega_z = v_y = 0`` exactly.

@@ -172,7 +172,7 @@ def classify_grasps(case: dict) -> tuple[str, str]:
         y = T[:3, 1]
         if not (np.all(np.isfinite(T)) and 0 < g.width <= gripper.stroke + 1e-9):
             return "wrong", f"grasp width {g.width!r} or a non-finite pose"
-        # Both pad centres lie on the surface: the jaw frame is centred between them.
+        # Both pad centres lie on the surface: the grasp frame is centred between them.
         pads = np.array([T[:3, 3] + 0.5 * g.width * y, T[:3, 3] - 0.5 * g.width * y])
         if float(np.max(np.abs(mesh.nearest.signed_distance(pads)))) > 1e-4:
             return "wrong", "a pad centre is off the surface"
@@ -204,7 +204,7 @@ def episode_config_cases(draw):
 
 def _valid_value(name: str, value: object) -> bool:
     """The oracle: is ``value`` a valid ``EpisodeConfig.name`` (by the documented rules)?"""
-    from sim.mujoco.scene import ContactSettings
+    from sim.mujoco.contact import ContactSettings
 
     fields = _episode_fields()
     if name not in fields:

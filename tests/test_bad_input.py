@@ -195,7 +195,7 @@ CASES = [
     ("unknown built-in object", lambda: paper_grasps("cube"), planning.UnknownObjectError,
      "'cube'"),
     ("pose out of reach",
-     lambda: DualArmCell().kinematics.ik_tcp_single(yaw_pose(3.0, 0.0, 0.3, 0.0)),
+     lambda: DualArmCell().kinematics.ik_grasp_single(yaw_pose(3.0, 0.0, 0.3, 0.0)),
      UnreachablePoseError, "reach"),
     ("plan that no arm can reach",
      lambda: _unreachable_plan(), planning.NoHandoverPlanError, "ik"),

@@ -100,7 +100,7 @@ def test_plan_writes_grasps_triplets_and_a_checked_handover(capsys, tmp_path):
     cell = DualArmCell()
     for step in doc["plan"]["steps"]:
         T_expected = np.array(step["T_world_object"]) @ np.array(step["T_object_grasp"])
-        T_fk = cell.fk_tcp(step["arm"], np.array(step["q_grasp"]))
+        T_fk = cell.fk_grasp(step["arm"], np.array(step["q_grasp"]))
         np.testing.assert_allclose(T_fk, T_expected, atol=1e-9)
     import trimesh
 

@@ -16,9 +16,9 @@ from planning.mesh_checks import crossing_edges, duplicated_faces, guess_unit
 from planning.parts import Part, get_part, part_names
 from sim.errors import SceneError, SimConfigError
 from sim.mujoco.config_checks import check_seed
+from sim.mujoco.contact import ContactSettings
 from sim.mujoco.episode import run_episode
 from sim.mujoco.episode_types import EpisodeConfig
-from sim.mujoco.scene import ContactSettings
 
 
 def _box(size=(0.03, 0.03, 0.06), at=(0.0, 0.0, 0.0)):

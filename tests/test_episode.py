@@ -91,7 +91,7 @@ def test_admittance_disturbs_the_held_object_less_than_position_control(plan, ad
 
 
 def test_too_low_friction_is_reported_as_a_failure(plan):
-    from sim.mujoco.scene import ContactSettings
+    from sim.mujoco.contact import ContactSettings
 
     slippery = ContactSettings(friction=(0.02, 1e-4, 1e-6), object_friction=(0.02, 1e-4, 1e-6))
     r = run_episode("l_bar", seed=SEED, plan=plan, contact=slippery, **FAST)
@@ -155,7 +155,7 @@ def test_joint_solver_reports_a_target_it_cannot_reach():
     adm.start(q)
     adm.update(np.r_[0.0, 0.0, 0.0, 0.0, 0.0, 5.0], np.eye(3))
     assert adm.residual < 1e-9
-    far = kin.fk_tcp(q)
+    far = kin.fk_grasp(q)
     far[:3, 3] += [2.0, 0.0, 0.0]  # 2 m away: beyond the UR3e's 0.5 m reach
     adm.start(q, far)
     adm.update(np.zeros(6), np.eye(3))

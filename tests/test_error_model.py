@@ -15,8 +15,8 @@ from sim.mujoco.error_model import (
     _RP_OVER_SIGMA,
     ErrorModel,
     encoder_sigma_from_repeatability,
+    grasp_jacobian,
     reading_covariance,
-    tcp_jacobian,
 )
 
 SEED = 1
@@ -24,21 +24,21 @@ FAST = {"joint_speed": 2.5, "settle_time": 0.1, "min_motion_time": 0.2}
 Q = np.array([3.039, -1.169, -0.912, -2.632, 1.571, -1.674])
 
 
-def test_tcp_jacobian_matches_finite_differences_of_the_fk():
+def test_grasp_jacobian_matches_finite_differences_of_the_fk():
     kin = DualArmCell().kinematics
-    J = tcp_jacobian(kin, Q)
-    T0 = kin.fk_tcp(Q)
+    J = grasp_jacobian(kin, Q)
+    T0 = kin.fk_grasp(Q)
     h = 1e-7
     for i in range(6):
         dq = np.zeros(6)
         dq[i] = h
-        col = se3.log(se3.inverse(T0) @ kin.fk_tcp(Q + dq)) / h
+        col = se3.log(se3.inverse(T0) @ kin.fk_grasp(Q + dq)) / h
         np.testing.assert_allclose(J[:, i], col, atol=1e-6)
 
 
 def test_reading_covariance_is_sigma_squared_j_jt():
     kin = DualArmCell().kinematics
-    J = tcp_jacobian(kin, Q)
+    J = grasp_jacobian(kin, Q)
     C = reading_covariance(kin, Q, 1e-4)
     np.testing.assert_allclose(C, 1e-8 * J @ J.T, rtol=1e-12)
     assert np.linalg.eigvalsh(C).min() > 0
@@ -56,7 +56,7 @@ def test_datasheet_numbers_and_their_conversion():
     em = ErrorModel.datasheet(cell=cell)
     assert em.finger_sigma == pytest.approx(0.05 / 255 / math.sqrt(12))
     assert (em.ft_force_sigma, em.ft_torque_sigma) == (0.5, 0.05)
-    J = tcp_jacobian(cell.kinematics, Q)
+    J = grasp_jacobian(cell.kinematics, Q)
     per_axis = em.encoder_sigma * math.sqrt(np.trace(J[3:] @ J[3:].T) / 3)
     assert per_axis * _RP_OVER_SIGMA == pytest.approx(0.03e-3)
     assert em.encoder_sigma == encoder_sigma_from_repeatability(cell.kinematics, Q, 0.03e-3)
@@ -91,7 +91,7 @@ def test_sensors_pass_readings_through_exactly_when_zero_and_draw_nothing():
     assert rng.bit_generator.state == state
 
 
-def test_sensors_add_offset_noise_and_move_the_wrench_error_to_the_tcp():
+def test_sensors_add_offset_noise_and_move_the_wrench_error_to_the_grasp_frame():
     off = np.array([1e-3, 0, 0, 0, 0, -2e-3])
     s = ErrorModel(joint_offset={"b": off}, ft_bias={"a": [0, 0, 0, 1.0, 0, 0]}).sensors(
         np.random.default_rng(0))

@@ -29,7 +29,7 @@ def _coal_box(half: np.ndarray, T: np.ndarray) -> tuple[coal.Box, coal.Transform
 
 
 def _hand_boxes(cell: DualArmCell, arm: str, q: np.ndarray, width: float, shrink: float):
-    T_world_grasp = cell.fk_tcp(arm, q)
+    T_world_grasp = cell.fk_grasp(arm, q)
     return [_coal_box(b.half_extents - shrink, T_world_grasp @ b.T_grasp_box)
             for b in cell.gripper.boxes(width)]
 
@@ -47,14 +47,14 @@ def _verify(plan, mesh, cell):
     for k, s in enumerate(steps):
         assert s.grasp in plan.triplet.groups[plan.group_order[k]].grasps
         T_world_grasp = s.T_world_object @ s.grasp.T_object_grasp
-        np.testing.assert_allclose(cell.fk_tcp(s.arm, s.q_grasp), T_world_grasp, atol=1e-9)
+        np.testing.assert_allclose(cell.fk_grasp(s.arm, s.q_grasp), T_world_grasp, atol=1e-9)
         T_approach = T_world_grasp.copy()
         T_approach[:3, 3] -= 0.06 * T_world_grasp[:3, 2]
-        np.testing.assert_allclose(cell.fk_tcp(s.arm, s.q_approach), T_approach, atol=1e-9)
+        np.testing.assert_allclose(cell.fk_grasp(s.arm, s.q_approach), T_approach, atol=1e-9)
         if k > 0:
             # The holder really holds the object where the receiver expects it.
             prev = steps[k - 1].grasp
-            np.testing.assert_allclose(cell.fk_tcp(s.holder, s.q_holder),
+            np.testing.assert_allclose(cell.fk_grasp(s.holder, s.q_holder),
                                        s.T_world_object @ prev.T_object_grasp, atol=1e-9)
         # The two hands at the grasp moment, by direct coal calls on HandE boxes.
         if s.holder is not None:
@@ -62,7 +62,7 @@ def _verify(plan, mesh, cell):
             theirs = _hand_boxes(cell, s.holder, s.q_holder, steps[k - 1].grasp.width, 0.0)
             assert not any(_collide(a, b) for a in mine for b in theirs)
     np.testing.assert_allclose(steps[0].T_world_object, plan.T_world_object_table)
-    lifted = cell.fk_tcp("a", steps[0].q_retreat) @ se3.inverse(steps[0].grasp.T_object_grasp)
+    lifted = cell.fk_grasp("a", steps[0].q_retreat) @ se3.inverse(steps[0].grasp.T_object_grasp)
     assert lifted[2, 3] - plan.T_world_object_table[2, 3] == pytest.approx(0.10, abs=1e-9)
     # Motions chain: each arm starts where it last stopped; every sample is collision free.
     last = {arm: q.copy() for arm, q in plan.q_home.items()}
@@ -135,7 +135,7 @@ def test_collision_model_detects_the_obvious(setup):
     q[1] = np.pi / 2
     assert cell.collision({"a": ArmState(q, 0.05)}) == "table:a"
     # A hand buried inside a large object: its surfaces alone would miss it.
-    T_world_grasp = cell.fk_tcp("a", cell.q_home["a"])
+    T_world_grasp = cell.fk_grasp("a", cell.q_home["a"])
     block = trimesh.creation.box(extents=(0.5, 0.5, 0.5))
     T_world_block = T_world_grasp.copy()
     T_world_block[:3, 3] -= 0.08 * T_world_grasp[:3, 2]
@@ -208,7 +208,7 @@ def _per_sample_motion_check(cell, collider, motion, max_joint_step):
         q = (1.0 - s) * motion.q_from + s * motion.q_to
         T_obj = motion.T_world_object
         if motion.carrying is not None:
-            T_obj = cell.fk_tcp(motion.arm, q) @ se3.inverse(motion.carrying.T_object_grasp)
+            T_obj = cell.fk_grasp(motion.arm, q) @ se3.inverse(motion.carrying.T_object_grasp)
         label = cell.collision(
             {motion.arm: ArmState(q, motion.width),
              motion.other: ArmState(motion.q_other, motion.width_other)},

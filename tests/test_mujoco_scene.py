@@ -12,10 +12,10 @@ from planning.objects import diamond_l, l_bar
 from planning.paper_grasps import paper_grasps
 from planning.ur_kinematics import URKinematics
 from sim.errors import SceneError
+from sim.mujoco.contact import ContactSettings
 from sim.mujoco.controller import JointServo, external_wrench
 from sim.mujoco.convex import convex_parts
 from sim.mujoco.scene import (
-    ContactSettings,
     SceneIndex,
     body_pose,
     cell_xml,
@@ -101,10 +101,10 @@ def test_pinocchio_and_mujoco_forward_kinematics_agree(lbar_model):
             q = rng.uniform(-np.pi, np.pi, size=6)
             data.qpos[ix.qpos] = q
             mujoco.mj_kinematics(model, data)
-            T_pin = cell.T_world_base[arm] @ kin.fk_pinocchio(q, frame="tcp")
+            T_pin = cell.T_world_base[arm] @ kin.fk_pinocchio(q, frame="grasp")
             worst = max(worst, float(np.max(np.abs(T_pin - site_pose(model, data,
-                                                                        ix.tcp_site)))))
-            assert np.allclose(cell.fk_tcp(arm, q), T_pin, atol=1e-12)
+                                                                        ix.grasp_site)))))
+            assert np.allclose(cell.fk_grasp(arm, q), T_pin, atol=1e-12)
     assert worst < 1e-9
 
 

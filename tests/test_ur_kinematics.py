@@ -56,7 +56,7 @@ def test_pinocchio_model_from_mjcf_equals_dh_chain(kin, rng):
     for q in _random_q(rng, 200):
         T_ref = _dh_reference(q)
         np.testing.assert_allclose(kin.fk_pinocchio(q, frame="flange"), T_ref, atol=1e-9)
-        np.testing.assert_allclose(kin.fk_pinocchio(q, frame="tcp"), T_ref @ T_flange_grasp,
+        np.testing.assert_allclose(kin.fk_pinocchio(q, frame="grasp"), T_ref @ T_flange_grasp,
                                    atol=1e-9)
 
 
@@ -78,7 +78,7 @@ def test_mujoco_loads_the_same_kinematics(rng):
     data = mujoco.MjData(model)
     assert model.nq == 8 and model.nu == 8 and model.nsensor == 2
     qadr = [model.joint(n).qposadr[0] for n in joint_names("r_")]
-    tcp, ft = model.site("r_tcp").id, model.site("r_ft").id
+    tcp, ft = model.site("r_grasp").id, model.site("r_ft").id
     for q in _random_q(rng, 50):
         data.qpos[:] = 0.0
         data.qpos[qadr] = q
@@ -86,8 +86,8 @@ def test_mujoco_loads_the_same_kinematics(rng):
         T_ref = _dh_reference(q)
         np.testing.assert_allclose(data.site_xpos[ft], T_ref[:3, 3], atol=1e-9)
         np.testing.assert_allclose(data.site_xmat[ft].reshape(3, 3), T_ref[:3, :3], atol=1e-9)
-        T_tcp = T_ref @ gripper.T_flange_grasp
-        np.testing.assert_allclose(data.site_xpos[tcp], T_tcp[:3, 3], atol=1e-9)
+        T_grasp = T_ref @ gripper.T_flange_grasp
+        np.testing.assert_allclose(data.site_xpos[tcp], T_grasp[:3, 3], atol=1e-9)
     # The finger slide joints open the pads symmetrically, half the width each.
     data.qpos[:] = 0.0
     for name in ("r_finger_left_joint", "r_finger_right_joint"):
@@ -118,11 +118,11 @@ def test_ik_round_trip_on_1000_reachable_poses(rng):
 
 def test_ik_agrees_with_pinocchio_fk(kin, rng):
     q = _random_q(rng, 40)
-    T_tcp = kin.fk_tcp(q)
-    sol, valid = kin.ik_tcp(T_tcp)
+    T_grasp = kin.fk_grasp(q)
+    sol, valid = kin.ik_grasp(T_grasp)
     for k in range(len(q)):
         for qq in sol[k][valid[k]]:
-            np.testing.assert_allclose(kin.fk_pinocchio(qq, frame="tcp"), T_tcp[k], atol=1e-10)
+            np.testing.assert_allclose(kin.fk_pinocchio(qq, frame="grasp"), T_grasp[k], atol=1e-10)
 
 
 def test_ik_exact_at_the_wrist_singularity(rng):
@@ -137,14 +137,14 @@ def test_ik_exact_at_the_wrist_singularity(rng):
 
 def test_single_pose_ik_and_unreachable_error(kin, rng):
     q = _random_q(rng, 1)[0]
-    sols = kin.ik_tcp_single(kin.fk_tcp(q))
+    sols = kin.ik_grasp_single(kin.fk_grasp(q))
     assert sols.ndim == 2 and sols.shape[1] == 6 and len(sols) >= 1
     T = np.eye(4)
     T[:3, 3] = (3.0, 0.0, 0.2)
     with pytest.raises(UnreachablePoseError, match=r"from the shoulder, reach 0\.4") as info:
-        kin.ik_tcp_single(T)
+        kin.ik_grasp_single(T)
     assert isinstance(info.value, PlanningError)
-    _, valid = kin.ik_tcp(T[None])
+    _, valid = kin.ik_grasp(T[None])
     assert not valid.any()
 
 

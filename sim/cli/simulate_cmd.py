@@ -61,6 +61,7 @@ def run(args: argparse.Namespace, out: IO[str]) -> int:
         # Read by mujoco at import: EGL renders headless.
         os.environ.setdefault("MUJOCO_GL", "egl")
     from sim.mujoco.arm_base_log import dump_arm_base_log
+    from sim.mujoco.contact import ContactSettings
     from sim.mujoco.episode import EpisodeConfig, Outcome, plan_episode, run_episode
     from sim.mujoco.handover_estimates import arm_base_truth, measured_grasps
     from sim.mujoco.render import (
@@ -70,7 +71,6 @@ def run(args: argparse.Namespace, out: IO[str]) -> int:
         plot_wrenches,
         save_video,
     )
-    from sim.mujoco.scene import ContactSettings
 
     part = part_from_args(args)
     if not args.clearance_mm >= 0:

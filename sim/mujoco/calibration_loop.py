@@ -118,8 +118,8 @@ def _planned_trial(plan: RegraspPlan, cell: DualArmCell, sigma_translation: floa
     kin = cell.kinematics
     out = []
     for k, step in enumerate(plan.steps):
-        holder = None if k == 0 else kin.fk_tcp(step.q_holder)
-        out.append(MeasuredGrasp(step.grasp.T_object_grasp, step.arm, kin.fk_tcp(step.q_grasp),
+        holder = None if k == 0 else kin.fk_grasp(step.q_holder)
+        out.append(MeasuredGrasp(step.grasp.T_object_grasp, step.arm, kin.fk_grasp(step.q_grasp),
                                  holder, sigma_translation=sigma_translation,
                                  sigma_rotation=sigma_rotation))
     return out

@@ -1,7 +1,7 @@
 """Type checks of configuration dataclasses and seeds, before any range check or simulation.
 
 A frozen configuration (:class:`sim.mujoco.episode_types.EpisodeConfig`,
-:class:`sim.mujoco.scene.ContactSettings`) declares each field's type. Python does not enforce
+:class:`sim.mujoco.contact.ContactSettings`) declares each field's type. Python does not enforce
 it, and a range check written for floats lets everything else through: an integer ``-1`` skipped
 ``isinstance(v, float)`` and gave a false ``SLIPPED``, a string compared with a number raised a
 bare ``TypeError`` deep in a constructor, a dict stood where a settings object belongs. So every

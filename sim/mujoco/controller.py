@@ -165,12 +165,12 @@ def external_wrench(
     c_s = R_ws.T @ (data.subtree_com[index.hand_body] - p_ws)
     f_ext = -(f_s - weight_s)
     t_ext = -(t_s - np.cross(c_s, weight_s))
-    R_wt = data.site_xmat[index.tcp_site].reshape(3, 3)
+    R_wt = data.site_xmat[index.grasp_site].reshape(3, 3)
     R_st = R_ws.T @ R_wt
-    p_st = R_ws.T @ (data.site_xpos[index.tcp_site] - p_ws)
-    # Moment about the TCP: t_tcp = t_s - p_st × f.
-    t_tcp = t_ext - np.cross(p_st, f_ext)
-    return np.r_[R_st.T @ t_tcp, R_st.T @ f_ext]
+    p_st = R_ws.T @ (data.site_xpos[index.grasp_site] - p_ws)
+    # Moment about the TCP: t_grasp = t_s - p_st × f.
+    t_grasp = t_ext - np.cross(p_st, f_ext)
+    return np.r_[R_st.T @ t_grasp, R_st.T @ f_ext]
 
 
 class CartesianAdmittance:
@@ -205,26 +205,26 @@ class CartesianAdmittance:
     def start(self, q_command: np.ndarray, T_base_desired: np.ndarray | None = None) -> None:
         """Begin at rest at joint target ``q_command`` (rad); desired TCP = its FK by default."""
         self.q_command = np.asarray(q_command, dtype=float).copy()
-        self.T_base_desired = (self.kin.fk_tcp(self.q_command) if T_base_desired is None
+        self.T_base_desired = (self.kin.fk_grasp(self.q_command) if T_base_desired is None
                                else np.asarray(T_base_desired, dtype=float))
         self.state = AdmittanceState()
         self.residual = 0.0
 
-    def update(self, wrench_tcp: np.ndarray, R_desired_tcp: np.ndarray) -> np.ndarray:
+    def update(self, wrench_grasp: np.ndarray, R_desired_grasp: np.ndarray) -> np.ndarray:
         """One control period: new offset from the wrench, new joint target from the offset.
 
         Args:
-            wrench_tcp: ``(6,)`` external wrench at the TCP in the current TCP frame.
-            R_desired_tcp: ``(3, 3)`` current TCP orientation in the desired TCP frame (the
+            wrench_grasp: ``(6,)`` external wrench at the TCP in the current TCP frame.
+            R_desired_grasp: ``(3, 3)`` current TCP orientation in the desired TCP frame (the
                 wrench is rotated into the desired frame, where the law's offset lives).
 
         Returns:
             ``(6,)`` joint target, rad.
         """
-        w = np.r_[R_desired_tcp @ wrench_tcp[:3], R_desired_tcp @ wrench_tcp[3:]]
+        w = np.r_[R_desired_grasp @ wrench_grasp[:3], R_desired_grasp @ wrench_grasp[3:]]
         self.state = self.law.step(self.state, w)
         target = pin.SE3(self.T_base_desired @ self.state.T_desired_compliant)
-        model, data, frame = self.kin.model, self._data, self.kin.tcp_frame
+        model, data, frame = self.kin.model, self._data, self.kin.grasp_frame
         q = self.q_command
         lam2 = self.damping**2
         # The last pass only measures what the iterations left (the residual).

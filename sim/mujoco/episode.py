@@ -10,10 +10,10 @@ error the planner does not know, and executes the plan with the two simulated ar
 3. ``a`` closes grasp 3 under admittance; ``b`` opens and backs off; ``a`` holds on.
 
 Measurements use the joint encoders only: every jaw pose is the forward kinematics of the
-arm's joint positions (``DualArmCell.fk_tcp``), never a MuJoCo body pose. MuJoCo's poses are
+arm's joint positions (``DualArmCell.fk_grasp``), never a MuJoCo body pose. MuJoCo's poses are
 recorded beside them as the ground truth.
 
-Reference frame (see ``docs/simulation.md``): the jaw frame of grasp 1 at the moment grasp 2
+Reference frame (see ``docs/simulation.md``): the grasp frame of grasp 1 at the moment grasp 2
 has conformed, ``ref = J1(t2)``. The object is fixed in it while ``a`` holds. Grasp 2 is
 ``inv(J1(t2)) J2(t2)``; grasp 3 is chained through the hand that then holds the object,
 ``T_ref_g3 = T_ref_g2 inv(J2(t3)) J3(t3)``: valid as long as the object does not move in hand
@@ -133,8 +133,8 @@ class _Runner:
         ix = self.ix[arm]
         w = external_wrench(self.model, self.data, ix)
         R_ws = self.data.site_xmat[ix.ft_site].reshape(3, 3)
-        R_st = R_ws.T @ self.data.site_xmat[ix.tcp_site].reshape(3, 3)
-        p_st = R_ws.T @ (self.data.site_xpos[ix.tcp_site] - self.data.site_xpos[ix.ft_site])
+        R_st = R_ws.T @ self.data.site_xmat[ix.grasp_site].reshape(3, 3)
+        p_st = R_ws.T @ (self.data.site_xpos[ix.grasp_site] - self.data.site_xpos[ix.ft_site])
         return self.sensors.wrench(arm, w, R_st, p_st)
 
     def sync(self) -> None:
@@ -142,10 +142,10 @@ class _Runner:
         mujoco.mj_forward(self.model, self.data)
 
     def jaw_measured(self, arm: str) -> np.ndarray:
-        return self.cell.fk_tcp(arm, self.q(arm))
+        return self.cell.fk_grasp(arm, self.q(arm))
 
     def jaw_true(self, arm: str) -> np.ndarray:
-        return site_pose(self.model, self.data, self.ix[arm].tcp_site)
+        return site_pose(self.model, self.data, self.ix[arm].grasp_site)
 
     def object_true(self) -> np.ndarray:
         return body_pose(self.data, self.object_body)
@@ -232,9 +232,9 @@ class _Runner:
         while self.data.time < t_end:
             w = self.wrench(arm)
             if admittance:
-                R_base_tcp = R_world_base.T @ self.jaw_measured(arm)[:3, :3]
+                R_base_grasp = R_world_base.T @ self.jaw_measured(arm)[:3, :3]
                 servo.q_target = adm.update(wrench_filter.update(w),
-                                            R_base_desired.T @ R_base_tcp)
+                                            R_base_desired.T @ R_base_grasp)
                 if adm.residual > cfg.ik_tolerance:
                     raise _EpisodeFailedError(
                         Outcome.IK_FAILED,
@@ -302,7 +302,7 @@ def run_episode(
         SimConfigError: On a bad ``obj``, ``seed`` (not a non-negative integer) or argument
             type, an unknown option or a bad configuration value (wrong type, out of range,
             not finite); all are checked before any planning or simulation.
-        SceneError: A bad :class:`~sim.mujoco.scene.ContactSettings` value.
+        SceneError: A bad :class:`~sim.mujoco.contact.ContactSettings` value.
     """
     seed = check_seed(seed, SimConfigError)
     _check_arguments(cell=cell, plan=plan, on_step=on_step, errors=errors,
@@ -452,7 +452,7 @@ def _grasp(r: _Runner, arm: str, step, cfg: EpisodeConfig, *, admittance: bool,
     return GraspRecord(
         arm=arm, mode="admittance" if admittance else "position",
         T_world_grasp=r.jaw_measured(arm),
-        T_world_grasp_commanded=r.cell.fk_tcp(arm, step.q_grasp),
+        T_world_grasp_commanded=r.cell.fk_grasp(arm, step.q_grasp),
         T_world_grasp_true=r.jaw_true(arm), T_world_object_true=r.object_true(),
         times=times, wrenches=wrenches, width=r.sensors.fingers(r.grip[arm].opening(r.data)),
         holder_disturbance=disturbance, converged=converged, holder=holder,

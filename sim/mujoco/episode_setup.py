@@ -139,10 +139,10 @@ def unreachable_steps(plan: RegraspPlan, T_world_object: np.ndarray, cell: DualA
     T_world_jaw = [T_world_object @ steps[0].grasp.T_object_grasp]
     for k in (1, 2):
         held = steps[k - 1].grasp.T_object_grasp
-        T_world_jaw.append(cell.fk_tcp(steps[k].holder, steps[k].q_holder) @ se3.inverse(held)
+        T_world_jaw.append(cell.fk_grasp(steps[k].holder, steps[k].q_holder) @ se3.inverse(held)
                            @ steps[k].grasp.T_object_grasp)
     for k, (step, T_want) in enumerate(zip(steps, T_world_jaw, strict=True), start=1):
-        miss = motion_of(T_want, cell.fk_tcp(step.arm, step.q_grasp))
+        miss = motion_of(T_want, cell.fk_grasp(step.arm, step.q_grasp))
         if float(np.hypot(*miss)) > tolerance:
             return (f"grasp {k}: arm {step.arm!r} configuration reaches its planned jaw pose "
                     f"only within {miss[0] * 1e3:.3f} mm / {math.degrees(miss[1]):.3f} deg")

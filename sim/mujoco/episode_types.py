@@ -22,7 +22,7 @@ from planning.plan import RegraspPlan
 from planning.uncertainty import PlacementBelief
 from sim.errors import SimConfigError
 from sim.mujoco.config_checks import check_typed_fields
-from sim.mujoco.scene import ContactSettings
+from sim.mujoco.contact import ContactSettings
 
 __all__ = ["EpisodeConfig", "EpisodeResult", "GraspRecord", "Outcome"]
 

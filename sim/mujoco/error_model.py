@@ -59,8 +59,8 @@ __all__ = [
     "ErrorModel",
     "Sensors",
     "encoder_sigma_from_repeatability",
+    "grasp_jacobian",
     "reading_covariance",
-    "tcp_jacobian",
 ]
 
 #: ISO 9283 repeatability over per-axis std of an isotropic 3-D Gaussian: mean + 3 std of a
@@ -79,7 +79,7 @@ DATASHEET = {
 }
 
 
-def tcp_jacobian(kin: URKinematics, q: np.ndarray) -> np.ndarray:
+def grasp_jacobian(kin: URKinematics, q: np.ndarray) -> np.ndarray:
     """Body Jacobian of the jaw (TCP) frame in GTSAM's order.
 
     Args:
@@ -87,26 +87,26 @@ def tcp_jacobian(kin: URKinematics, q: np.ndarray) -> np.ndarray:
         q: ``(6,)`` joint angles, rad.
 
     Returns:
-        ``(6, 6)`` ``J`` with ``T_base_tcp(q + dq) ≈ T_base_tcp(q) @ Exp(J @ dq)``, the tangent
+        ``(6, 6)`` ``J`` with ``T_base_grasp(q + dq) ≈ T_base_grasp(q) @ Exp(J @ dq)``, the tangent
         ``[omega (rad), v (m)]`` in the TCP frame (pinocchio's LOCAL ``[v, omega]`` reordered).
     """
     data = kin.model.createData()
     q = np.asarray(q, dtype=float)
     pin.computeJointJacobians(kin.model, data, q)
     pin.framesForwardKinematics(kin.model, data, q)
-    J = pin.getFrameJacobian(kin.model, data, kin.tcp_frame, pin.ReferenceFrame.LOCAL)
+    J = pin.getFrameJacobian(kin.model, data, kin.grasp_frame, pin.ReferenceFrame.LOCAL)
     return np.vstack([J[3:], J[:3]])
 
 
 def reading_covariance(kin: URKinematics, q: np.ndarray, encoder_sigma: float) -> np.ndarray:
     """``(6, 6)`` covariance of a jaw-pose reading from white encoder noise at ``q``.
 
-    ``Sigma = sigma_q^2 J J^T`` with ``J`` = :func:`tcp_jacobian`: body perturbation
+    ``Sigma = sigma_q^2 J J^T`` with ``J`` = :func:`grasp_jacobian`: body perturbation
     ``[omega (rad), v (m)]`` of the reading in the TCP frame (the convention of
     ``estimator``'s readings). Full rank away from singularities; strongly correlated between
     rotation and translation (a shoulder error moves the jaw by its lever arm).
     """
-    J = tcp_jacobian(kin, q)
+    J = grasp_jacobian(kin, q)
     return float(encoder_sigma) ** 2 * (J @ J.T)
 
 
@@ -117,7 +117,7 @@ def encoder_sigma_from_repeatability(kin: URKinematics, q: np.ndarray,
     Per-axis TCP std ``s = repeatability / 3.617`` (module docstring); with white joint noise
     the mean per-axis position variance is ``sigma_q^2 trace(J_v J_v^T) / 3``.
     """
-    J = tcp_jacobian(kin, q)
+    J = grasp_jacobian(kin, q)
     s = repeatability / _RP_OVER_SIGMA
     return float(s / math.sqrt(np.trace(J[3:] @ J[3:].T) / 3.0))
 
@@ -285,15 +285,15 @@ class Sensors:
             return float(width_true + self.model.finger_sigma * self.rng.normal())
         return width_true
 
-    def wrench(self, arm: str, wrench_tcp: np.ndarray, R_sensor_tcp: np.ndarray,
-               p_sensor_tcp: np.ndarray) -> np.ndarray:
+    def wrench(self, arm: str, wrench_grasp: np.ndarray, R_sensor_grasp: np.ndarray,
+               p_sensor_grasp: np.ndarray) -> np.ndarray:
         """Wrist reading at the TCP: the true wrench plus the sensor's noise and bias.
 
         Args:
             arm: The arm.
-            wrench_tcp: ``(6,)`` true ``[torque N·m, force N]`` at the TCP, TCP frame.
-            R_sensor_tcp: ``(3, 3)`` TCP orientation in the sensor frame.
-            p_sensor_tcp: ``(3,)`` TCP position in the sensor frame, m.
+            wrench_grasp: ``(6,)`` true ``[torque N·m, force N]`` at the TCP, TCP frame.
+            R_sensor_grasp: ``(3, 3)`` TCP orientation in the sensor frame.
+            p_sensor_grasp: ``(3,)`` TCP position in the sensor frame, m.
 
         Returns:
             ``(6,)`` the reading, moved from the sensor to the TCP like the true wrench (the
@@ -306,7 +306,7 @@ class Sensors:
             err = err + np.r_[m.ft_torque_sigma * self.rng.normal(size=3),
                               m.ft_force_sigma * self.rng.normal(size=3)]
         if not noisy and arm not in m.ft_bias:
-            return wrench_tcp
+            return wrench_grasp
         dt, df = err[:3], err[3:]
-        dt_tcp = dt - np.cross(p_sensor_tcp, df)
-        return wrench_tcp + np.r_[R_sensor_tcp.T @ dt_tcp, R_sensor_tcp.T @ df]
+        dt_grasp = dt - np.cross(p_sensor_grasp, df)
+        return wrench_grasp + np.r_[R_sensor_grasp.T @ dt_grasp, R_sensor_grasp.T @ df]

@@ -140,13 +140,13 @@ def reading_covariances(grasps: Sequence[MeasuredGrasp], cell: DualArmCell,
         if plan is not None:
             q_ref, qh_ref = plan.steps[k].q_grasp, plan.steps[k].q_holder
         else:
-            q_ref = kin.ik_tcp_single(g.T_base_grasp_commanded)[0]
+            q_ref = kin.ik_grasp_single(g.T_base_grasp_commanded)[0]
             qh_ref = None
-        q = _nearest(kin.ik_tcp_single(g.T_base_grasp), q_ref)
+        q = _nearest(kin.ik_grasp_single(g.T_base_grasp), q_ref)
         S = reading_covariance(kin, q, errors.encoder_sigma)
         H = None
         if g.T_base_holder is not None:
-            qh = _nearest(kin.ik_tcp_single(g.T_base_holder), qh_ref)
+            qh = _nearest(kin.ik_grasp_single(g.T_base_holder), qh_ref)
             H = reading_covariance(kin, qh, errors.encoder_sigma)
         out.append((S, H))
     return out

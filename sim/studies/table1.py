@@ -10,7 +10,7 @@ Definitions (SI in the data, mm and degrees in print):
   the conformed jaw pose in the frame of the commanded one,
   ``D = inv(T_commanded) @ T_conformed``, both from the receiving arm's joint encoders (FK):
   commanded = the plan's grasp configuration, where the arm was sent; conformed = where the
-  admittance let the jaw settle on the object. ``Δp = D[:3, 3]`` (commanded jaw frame: y the
+  admittance let the jaw settle on the object. ``Δp = D[:3, 3]`` (commanded grasp frame: y the
   jaw axis, z the approach), ``Δw`` = rotation vector of ``D[:3, :3]``.
 - *Object error* of a method, the paper's "object" columns: the estimated object pose in the
   frame of MuJoCo's true one, ``E = inv(T_ref_object_true) @ T_ref_object_estimate``;
@@ -328,7 +328,7 @@ def format_table1(table: Table1, *, method: str = "exact") -> str:
         "",
         "Per task (one seeded random placement of the object on the table, which also seeds "
         "the planner): *g2*, *g3* = displacement by admittance of the second and third grasp, "
-        "the conformed jaw pose in the commanded jaw frame (`inv(T_commanded) @ T_conformed`, "
+        "the conformed jaw pose in the commanded grasp frame (`inv(T_commanded) @ T_conformed`, "
         "both from the joint encoders; y the jaw axis, z the approach). *object* = the "
         f"`{method}` estimate of the object pose in MuJoCo's true object frame "
         "(`inv(T_true) @ T_estimate`). Δp position, Δw rotation vector. Mean and Std "
