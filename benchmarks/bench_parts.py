@@ -24,6 +24,8 @@ import time
 
 import numpy as np
 
+from estimator import se3
+
 NEW_PARTS = ("t_bar", "hex_prism", "z_bracket", "stepped_block", "rounded_bracket")
 
 
@@ -37,10 +39,8 @@ def one_episode(name: str, seed: int, decomposition: str) -> dict:
            "outcome": r.outcome.name, "message": r.message,
            "wall_s": time.perf_counter() - t}
     if r.estimates:
-        E = np.linalg.inv(r.T_ref_object_true) @ r.estimates["gtsam"].T_ref_object
-        c = np.clip(0.5 * (np.trace(E[:3, :3]) - 1.0), -1.0, 1.0)
-        row["dp_mm"] = float(np.linalg.norm(E[:3, 3]) * 1e3)
-        row["dr_deg"] = math.degrees(math.acos(c))
+        dp, dr = se3.relative_error(r.T_ref_object_true, r.estimates["gtsam"].T_ref_object)
+        row["dp_mm"], row["dr_deg"] = dp * 1e3, math.degrees(dr)
         # The chain of grasp 3 assumes the object did not move in hand b: its slip there, and
         # each closing's disturbance of the holder, are what an error over the bound is checked
         # against (docs/objects.md).

@@ -24,6 +24,7 @@ from sim.kinematic import (
     simulate_grasps,
     simulate_handover_readings,
 )
+from sim.moved import install as _install_moved_modules
 from sim.mujoco.error_model import ErrorModel
 from sim.studies.experiments import (
     MethodStats,
@@ -38,6 +39,8 @@ from sim.studies.experiments import (
     sweep_slip,
     synthetic_grasps,
 )
+
+_install_moved_modules()
 
 #: Names that import MuJoCo, by the module that holds them: loaded on first use.
 _LAZY = {

@@ -1,8 +1,11 @@
 """The layers of the house: the import contracts in pyproject.toml hold."""
 
+import importlib
 import pathlib
 import subprocess
 import sys
+
+import pytest
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
@@ -38,3 +41,17 @@ def test_no_private_name_is_imported_across_modules():
     # A leading underscore means "this module's business"; another module that needs the name
     # needs it public, with a docstring.
     assert _private_names_imported_across_modules() == []
+
+
+def test_the_old_sim_module_paths_are_deprecated_aliases_of_the_new_modules():
+    from sim.moved import MOVED
+
+    for old, new in MOVED.items():
+        sys.modules.pop(old, None)
+        with pytest.warns(DeprecationWarning, match=f"{old} moved to {new}"):
+            alias = importlib.import_module(old)
+        assert alias is importlib.import_module(new)
+    # Nothing of the package itself imports an old path.
+    code = ("import warnings; warnings.simplefilter('error', DeprecationWarning); "
+            "import sim, sim.cli, sim.studies.experiments, sim.studies.table1")
+    subprocess.run([sys.executable, "-c", code], check=True)
