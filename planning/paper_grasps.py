@@ -91,7 +91,7 @@ def paper_grasps(obj: str) -> np.ndarray:
         ``(3, 4, 4) float``: ``T_object_grasp`` of grasps 1, 2, 3 in execution order (metres).
 
     Raises:
-        UnknownObjectError: For an unknown object name.
+        planning.errors.UnknownObjectError: For an unknown object name.
     """
     if obj == "l_bar":
         return _l_bar()

@@ -112,7 +112,8 @@ def get_part(name: str) -> Part:
     """A built-in part by name (a fresh mesh each call: callers may modify it).
 
     Raises:
-        UnknownObjectError: For a name not in :data:`BUILTIN_PARTS`; the message lists them.
+        planning.errors.UnknownObjectError: For a name not in :data:`BUILTIN_PARTS`; the
+            message lists them.
     """
     entry = BUILTIN_PARTS.get(name) if isinstance(name, str) else None
     if entry is None:
@@ -171,7 +172,7 @@ def resolve_part(obj: str | trimesh.Trimesh | Part) -> Part:
     """A part from a built-in name, a :class:`Part`, or a mesh resting on its ``z = min`` face.
 
     Raises:
-        UnknownObjectError: An unknown name.
+        planning.errors.UnknownObjectError: An unknown name.
         MeshError: A mesh that fails the checks, or another type.
     """
     if isinstance(obj, Part):
