@@ -22,8 +22,8 @@ import time
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-import numpy as np
 
+from estimator import se3
 from sim.mujoco.contact import ContactSettings
 from sim.mujoco.episode import run_episode
 from sim.mujoco.error_model import ErrorModel
@@ -37,9 +37,7 @@ def _row(r) -> dict:
            "closings": [float(g.times[-1] - g.times[0]) for g in r.grasps],
            "slip": (float(r.slip[0]), float(r.slip[1]))}
     if r.estimates:
-        E = np.linalg.inv(r.T_ref_object_true) @ r.estimates["gtsam"].T_ref_object
-        c = np.clip(0.5 * (np.trace(E[:3, :3]) - 1.0), -1.0, 1.0)
-        row["error"] = (float(np.linalg.norm(E[:3, 3])), math.acos(c))
+        row["error"] = se3.relative_error(r.T_ref_object_true, r.estimates["gtsam"].T_ref_object)
     return row
 
 

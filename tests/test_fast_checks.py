@@ -50,8 +50,10 @@ def _reference_exact(obs):
     T = kernels.exact_pose(T_og[:, :3, 1], T_rg[:, :3, 1], T_og[:, :3, 3], T_rg[:, :3, 3],
                            np.array([o.sigma_rotation for o in obs]),
                            np.array([o.sigma_translation for o in obs]))
-    r = np.array([o.sqrt_information * gtsam.Pose3.Logmap(gtsam.Pose3(
-        np.linalg.inv(T @ o.T_object_grasp) @ o.T_ref_grasp))[[0, 2, 4]] for o in obs])
+    # GTSAM's own inverse and composition: independent of estimator.se3.
+    r = np.array([o.sqrt_information * gtsam.Pose3.Logmap(
+        gtsam.Pose3(T @ o.T_object_grasp).inverse() * gtsam.Pose3(o.T_ref_grasp))[[0, 2, 4]]
+        for o in obs])
     return T, r
 
 
