@@ -111,7 +111,7 @@ def run(args: argparse.Namespace, out: IO[str]) -> int:
                                      "seed": args.seed},
                            outcome=result.outcome.name)
         files.insert(0, log)
-    if result.grasps and result.plan is not None:
+    if result.observations and result.plan is not None:
         # What a real cell logs: each reading in its arm's base frame, for `regrasp calibrate`
         # and the raw-reading graph (`estimate --method handover_graph`).
         defaults = EpisodeConfig()
@@ -126,7 +126,7 @@ def run(args: argparse.Namespace, out: IO[str]) -> int:
             T_ref_object_true=arm_base_truth(result.grasps),
             metadata={"source": "regrasp simulate", "object": part_name(args), "seed": args.seed},
             outcome=result.outcome.name)
-        files.insert(1 if result.observations else 0, raw)
+        files.insert(1, raw)
     if args.json:
         doc = {
             "outcome": result.outcome.name, "message": result.message,
