@@ -31,10 +31,6 @@ def run(args: argparse.Namespace, out: IO[str]) -> int:
     """Run the subcommand; returns 0."""
     from sim.studies.closed_form_study import format_table, run_study
 
-    if args.trials < 1:
-        from sim.errors import SimConfigError
-
-        raise SimConfigError(f"--trials must be at least 1, got {args.trials}")
     text = format_table(run_study(args.trials, np.random.default_rng(args.seed))) + "\n"
     if args.out:
         path = Path(args.out)

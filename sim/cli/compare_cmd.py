@@ -21,7 +21,6 @@ from sim.cli.common import (
     progress_bar,
 )
 from sim.cli.serialize import to_jsonable
-from sim.errors import SimConfigError
 from sim.studies.experiments import MonteCarloConfig, format_table, run_monte_carlo
 
 __all__ = ["add_parser", "run"]
@@ -58,9 +57,6 @@ def run(args: argparse.Namespace, out: IO[str]) -> int:
     if args.log is not None:
         # Every estimator on a log is `regrasp estimate LOG --method all`: one code path.
         return estimate_cmd.report_log(args.log, out, method="all", as_json=args.json)
-    for flag, value in (("--noise-mm", args.noise_mm), ("--noise-deg", args.noise_deg)):
-        if not value >= 0:
-            raise SimConfigError(f"{flag} must be >= 0, got {value}")
     config = MonteCarloConfig(
         n_trials=args.trials, seed=args.seed,
         noise_translation=args.noise_mm * 1e-3, noise_rotation=math.radians(args.noise_deg),

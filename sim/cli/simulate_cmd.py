@@ -15,7 +15,6 @@ from planning.errors import NoHandoverPlanError
 from sim.cli.common import add_part_arguments, out_dir, part_from_args, part_name, with_suggestion
 from sim.cli.estimate_cmd import format_estimate
 from sim.cli.serialize import estimate_to_dict, to_jsonable
-from sim.errors import SimConfigError
 
 __all__ = ["add_parser", "run"]
 
@@ -66,15 +65,12 @@ def run(args: argparse.Namespace, out: IO[str]) -> int:
     from sim.mujoco.handover_estimates import arm_base_truth, measured_grasps
     from sim.mujoco.render import (
         FrameRecorder,
-        check_video_path,
         gl_available,
         plot_wrenches,
         save_video,
     )
 
     part = part_from_args(args)
-    if not args.clearance_mm >= 0:
-        raise SimConfigError(f"--clearance-mm must be >= 0, got {args.clearance_mm}")
     contact = ContactSettings(object_density=args.density)
     cell = DualArmCell()
     # Planned here, not inside the episode, so that a part that cannot be done is a named
@@ -90,7 +86,6 @@ def run(args: argparse.Namespace, out: IO[str]) -> int:
     directory = out_dir(args.out)
     recorder = None
     if args.video:
-        check_video_path(args.video)  # before the episode, not after it
         if not gl_available():
             raise OSError("--video needs an offscreen GL back end: install libegl1 and "
                           "libgl1-mesa-dri (or libosmesa6 with MUJOCO_GL=osmesa)")
