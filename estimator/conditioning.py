@@ -51,6 +51,32 @@ def scaled_condition(J: np.ndarray) -> float:
     return float(s[0] / s[-1]) if s[-1] > 0 else float("inf")
 
 
+def _spd_inverse(H: np.ndarray) -> np.ndarray | None:
+    """Symmetric ``inv(H)`` of one ``(k, k)`` positive-definite matrix by Cholesky, else ``None``.
+
+    LAPACK's ``potrf``/``potri`` directly: for the 6 x 6 of a single estimate the call overhead
+    of ``np.linalg.inv`` is most of the covariance's cost, and the result is symmetric by
+    construction.
+    """
+    from scipy.linalg import lapack  # scipy.linalg is not imported by `import estimator`
+
+    c, info = lapack.dpotrf(H, 0, 0)  # upper, not cleaned
+    if info != 0:
+        return None
+    inv_upper, info = lapack.dpotri(c, lower=False)
+    if info != 0:
+        return None
+    lower = _LOWER.get(len(H))
+    if lower is None:
+        lower = _LOWER[len(H)] = np.tril_indices(len(H), -1)
+    inv_upper[lower] = inv_upper.T[lower]
+    return inv_upper
+
+
+#: ``np.tril_indices(k, -1)`` by ``k``: building them costs more than the inverse.
+_LOWER: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+
 def scaled_covariance(J: np.ndarray, *, normal_equations: bool = False) -> np.ndarray:
     """``(..., k, k)`` symmetric ``inv(J^T J)`` by column-scaled QR.
 
@@ -67,6 +93,10 @@ def scaled_covariance(J: np.ndarray, *, normal_equations: bool = False) -> np.nd
         A = np.swapaxes(J, -1, -2) @ J
         d = 1.0 / np.sqrt(np.diagonal(A, axis1=-2, axis2=-1))
         DD = d[..., :, None] * d[..., None, :]
+        if A.ndim == 2:
+            C = _spd_inverse(A * DD)
+            if C is not None:
+                return C * DD
         C = np.linalg.inv(A * DD) * DD
     else:
         D = _column_scale(J)

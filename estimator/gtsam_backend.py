@@ -117,13 +117,13 @@ def _pose3_factors(
     caller has it: its rows ``3k:3k+3`` are the square-root information.
     """
     n = len(observations)
-    if scales is _UNIT_SCALES:
-        scales = np.ones(n)
+    unit = scales is _UNIT_SCALES
     stack = getattr(observations, "stack", None)
-    plain = stack is not None and mestimator is None and (
-        scales is _UNIT_SCALES or bool(np.all(scales == 1.0)))
+    plain = stack is not None and mestimator is None and (unit or bool(np.all(scales == 1.0)))
     models = stack.plan.memo.get("gtsam noise") if plain else None
     if models is None:
+        if unit:
+            scales = np.ones(n)
         if J0 is None:
             from estimator.observability import information_jacobian
 
@@ -510,20 +510,23 @@ def _step(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values) -> gtsam.Vect
 
 def _linear_step(
     graph: gtsam.NonlinearFactorGraph, values: gtsam.Values
-) -> tuple[gtsam.VectorValues, gtsam.GaussianFactorGraph]:
-    """The Gauss-Newton step of ``graph`` at ``values`` and the linear system it solved.
+) -> tuple[gtsam.VectorValues, gtsam.GaussianFactorGraph, list[float]]:
+    """The Gauss-Newton step of ``graph`` at ``values``, the linear system it solved, the step.
 
     One variable: ``optimizeDensely`` solves the same linear system as the elimination of
-    ``optimize`` at half its cost.
+    ``optimize`` at half its cost. The last item is the step ``[omega, v]`` as a list.
     """
     linear = graph.linearize(values)
     try:
         delta = linear.optimizeDensely()
-    except RuntimeError:
-        return _scaled_step(graph, values), linear  # issue 11: badly scaled, well posed
-    if not math.isfinite(sum(delta.at(_KEY).tolist())):  # a singular dense system
-        return _scaled_step(graph, values), linear
-    return delta, linear
+    except RuntimeError:  # issue 11: badly scaled, well posed
+        delta = _scaled_step(graph, values)
+        return delta, linear, delta.at(_KEY).tolist()
+    dx = delta.at(_KEY).tolist()
+    if not math.isfinite(sum(dx)):  # a singular dense system
+        delta = _scaled_step(graph, values)
+        dx = delta.at(_KEY).tolist()
+    return delta, linear, dx
 
 
 def _gauss_newton(
@@ -541,12 +544,11 @@ def _gauss_newton(
     values.insert(_KEY, gtsam.Pose3(T_start))
     cost = graph.error(values)
     for it in range(1, steps + 1):
-        delta, linear = _linear_step(graph, values)
+        delta, linear, dx = _linear_step(graph, values)
         values = values.retract(delta)
-        dx = delta.at(_KEY)
-        largest = max(map(abs, dx.tolist()))
+        largest = max(map(abs, dx))
         if largest < STEP_TOL:
-            return values, it, dx, linear.augmentedJacobian()
+            return values, it, np.array(dx), linear.augmentedJacobian()
         if largest > _ROUNDING_STEP:  # below: a decrease under rounding
             new_cost = graph.error(values)
             if not new_cost <= cost:
