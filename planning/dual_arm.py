@@ -37,6 +37,7 @@ from planning.ur_kinematics import URKinematics, dh_link_frames
 __all__ = ["ArmState", "DualArmCell", "ObjectCollider", "yaw_pose"]
 
 _HAND = LINK_BODIES.index("hand")
+_WRIST_3 = LINK_BODIES.index("wrist_3_link")  # the last link: rigid with the hand
 _FINGER_LEFT, _FINGER_RIGHT = 8, 9  # body slots after the eight link bodies
 
 
@@ -151,6 +152,9 @@ class DualArmCell:
         object.__setattr__(self, "_kin", kin)
         object.__setattr__(self, "_geoms", geoms)
         object.__setattr__(self, "_pose_cache", {})
+        object.__setattr__(self, "_gripper_cache", {})
+        object.__setattr__(self, "_gripper_shapes",
+                           [g.shape for g in geoms if g.body >= _WRIST_3])
         object.__setattr__(self, "_geom_body", np.array([g.body for g in geoms]))
         object.__setattr__(self, "_geom_T", np.stack([g.T_body_geom for g in geoms]))
         object.__setattr__(self, "_geom_radius", np.array([g.radius for g in geoms]))
@@ -302,6 +306,48 @@ class DualArmCell:
                 if object_collider.contains(p_object).any():
                     return f"object:{arm}"
         return None
+
+    def grippers_collide(self, T_grasp_1: np.ndarray, width_1: float, T_grasp_2: np.ndarray,
+                         width_2: float) -> bool:
+        """Whether two grippers collide, each placed by its jaw pose in one common frame.
+
+        The gripper is the part of an arm rigid with its jaw frame at a given opening: the last
+        wrist link, the hand and the fingers. Its geometry is the one :meth:`collision` checks,
+        so two grippers that collide here make :meth:`collision` report ``"arms"`` for every
+        pair of configurations that put the jaws at these poses: a configuration-free test that
+        a planner can run before any IK.
+
+        Args:
+            T_grasp_1: ``(4, 4)`` first jaw pose, any frame (the same for both), m.
+            width_1: First gripper's opening, m.
+            T_grasp_2: ``(4, 4)`` second jaw pose, same frame, m.
+            width_2: Second gripper's opening, m.
+        """
+        (G1, r), (G2, _) = self._gripper_geoms(width_1), self._gripper_geoms(width_2)
+        T1, T2 = np.asarray(T_grasp_1) @ G1, np.asarray(T_grasp_2) @ G2
+        d2 = np.sum((T1[:, None, :3, 3] - T2[None, :, :3, 3]) ** 2, axis=-1)
+        req, res = coal.CollisionRequest(), coal.CollisionResult()
+        shapes = self._gripper_shapes
+        for i, j in zip(*np.nonzero(d2 <= (r[:, None] + r[None, :]) ** 2), strict=True):
+            res.clear()
+            if coal.collide(shapes[i], _transform(T1[i]), shapes[j], _transform(T2[j]),
+                            req, res) > 0:
+                return True
+        return False
+
+    def _gripper_geoms(self, width: float) -> tuple[np.ndarray, np.ndarray]:
+        """``(G, 4, 4)`` poses in the jaw frame of the gripper geometries, and their radii."""
+        key = float(width)
+        cache = self._gripper_cache
+        if key not in cache:
+            if len(cache) >= 256:
+                cache.clear()
+            bodies = self._body_poses(self.arms[0], np.zeros(6), key)
+            T_grasp_world = se3.inverse(bodies[_HAND] @ self.gripper.T_flange_grasp)
+            rigid = self._geom_body >= _WRIST_3
+            cache[key] = (T_grasp_world @ bodies[self._geom_body[rigid]] @ self._geom_T[rigid],
+                          self._geom_radius[rigid])
+        return cache[key]
 
     def path_collision(
         self,

@@ -22,7 +22,7 @@ import itertools
 import logging
 import time
 from collections import Counter
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -134,6 +134,10 @@ def _offset_z(T: np.ndarray, dz: float) -> np.ndarray:
     return out
 
 
+#: Receiving grasps sampled by :meth:`_Search.clear_fraction` to order the first grasps.
+CLEAR_SAMPLE = 16
+
+
 @dataclass
 class _Node:
     """Single-arm feasible branch at one object pose: grasp and backed-off configurations."""
@@ -205,6 +209,8 @@ class _Search:
         self.subtree_end = cfg.max_expansions
         self.expansions = 0
         self._cache: dict[tuple[str, int, str], _PoseNodes] = {}
+        self._clear: dict[tuple[int, int], bool] = {}
+        self._frames: dict[int, tuple[Sequence[Grasp], np.ndarray, np.ndarray]] = {}
         self.arm_a, self.arm_b = cell.arms[:2]
         self.home = cell.q_home
         self.home_width = cell.gripper.stroke
@@ -229,13 +235,14 @@ class _Search:
     def order_grasps(self, arm: str, grasps: Sequence[Grasp], T_obj: np.ndarray,
                      other: Grasp) -> list[Grasp]:
         """Grasps with the approach of ``arm`` best aligned and far from ``other`` first."""
-        c0 = other.T_object_grasp[:3, 3]
-        score = [
-            (T_obj[:3, :3] @ g.T_object_grasp[:3, 2]) @ self.reach_dir[arm]
-            + 2.0 * np.linalg.norm(g.T_object_grasp[:3, 3] - c0) / self.size
-            for g in grasps
-        ]
-        return [grasps[i] for i in np.argsort(-np.asarray(score), kind="stable")]
+        key = id(grasps)
+        if key not in self._frames:  # the list is kept with its arrays, so the id stays its own
+            T = np.array([g.T_object_grasp for g in grasps])
+            self._frames[key] = (grasps, T[:, :3, 2], T[:, :3, 3])
+        _, approach, centre = self._frames[key]
+        score = (approach @ (T_obj[:3, :3].T @ self.reach_dir[arm])
+                 + 2.0 * np.linalg.norm(centre - other.T_object_grasp[:3, 3], axis=1) / self.size)
+        return [grasps[i] for i in np.argsort(-score, kind="stable")]
 
     def robust(self, chain: Sequence[Grasp]) -> tuple[StepCheck | None, float]:
         """The last grasp of ``chain`` checked against its step's belief, and its probability.
@@ -265,24 +272,59 @@ class _Search:
     def chain_probability(self, chain: Sequence[Grasp]) -> float:
         return float(np.prod([self.robust(chain[: k + 1])[1] for k in range(len(chain))]))
 
-    def by_probability(self, chain: Sequence[Grasp], candidates: Sequence[Grasp]
-                       ) -> Iterator[Grasp]:
+    def by_probability(self, chain: Sequence[Grasp], candidates: Sequence[Grasp],
+                       tie_break: Callable[[Grasp], float] | None = None) -> Iterator[Grasp]:
         """``candidates`` (in heuristic order) re-sorted by the probability of their chain.
 
         Most probable first within consecutive windows of ``cfg.robust_window`` candidates
-        (stable, so ties keep the heuristic order): the checks run only for the candidates the
-        search reaches. Candidates below the requested probability are dropped.
+        (stable, so ties keep the heuristic order, or are ordered by ``tie_break``, larger
+        first): the checks run only for the candidates the search reaches. Candidates below
+        the requested probability are dropped.
         """
-        if self.checker is None:
+        w = self.cfg.robust_window
+        if self.checker is None and tie_break is None:
             yield from candidates
             return
-        w = self.cfg.robust_window
         for start in range(0, len(candidates), w):
             window = candidates[start:start + w]
             p = np.array([self.chain_probability([*chain, g]) for g in window])
-            for i in np.argsort(-p, kind="stable"):
+            second = np.zeros(len(window)) if tie_break is None else np.array(
+                [tie_break(g) for g in window])
+            for i in np.lexsort((-second, -p)):
                 if p[i] >= self.p_min - 1e-12:
                     yield window[i]
+
+    def clear_fraction(self, held: Grasp, receivers: Sequence[Grasp]) -> float:
+        """Fraction of a sample of ``receivers`` whose gripper clears the holder's at ``held``.
+
+        A first grasp that leaves the receiving gripper little room fails at every handover
+        pose (its subtree runs to the budget); this puts the roomy ones first. The sample is
+        the first :data:`CLEAR_SAMPLE` receivers (their shuffled order), memoised per pair.
+        """
+        sample = receivers[:CLEAR_SAMPLE]
+        return len(self.clear_of(held, held.width, sample, count=False)) / max(len(sample), 1)
+
+    def clear_of(self, held: Grasp, held_width: float, candidates: Sequence[Grasp], *,
+                 count: bool = True) -> list[Grasp]:
+        """The ``candidates`` whose open gripper clears the gripper holding ``held``.
+
+        The two grippers' relative pose is fixed by the grasps alone, so a candidate whose
+        gripper hits the holder's collides (``"arms"``) at every handover pose and IK branch:
+        it is dropped before any IK, robust check or expansion (counted under ``"arms"``
+        unless ``count`` is false). The test is memoised per pair.
+        """
+        out = []
+        for g in candidates:
+            key = (id(held), id(g))
+            clear = self._clear.get(key)
+            if clear is None:
+                clear = self._clear[key] = not self.cell.grippers_collide(
+                    held.T_object_grasp, held_width, g.T_object_grasp, self.width_open(g))
+            if not clear and count:
+                self.fails["arms"] += 1
+            if clear:
+                out.append(g)
+        return out
 
     def width_open(self, g: Grasp, *, pick: bool = False) -> float:
         """Approach opening of ``g``: grasp 1 (``pick``) with the pick clearance per side."""
@@ -340,7 +382,8 @@ class _Search:
             [-(self.T_table[:3, :3] @ g.T_object_grasp[:3, 2]) @ down for g in grasps[0]],
             kind="stable",
         )
-        for g1 in self.by_probability([], [grasps[0][i] for i in top_first]):
+        firsts = [grasps[0][i] for i in top_first]
+        for g1 in self.by_probability([], firsts, lambda g: self.clear_fraction(g, grasps[1])):
             self.subtree_end = self.expansions + self.cfg.subtree_budget
             try:
                 found = self._first(grasps, g1)
@@ -355,6 +398,8 @@ class _Search:
 
     def _first(self, grasps, g1):
         A, B = self.arm_a, self.arm_b
+        if not self.clear_of(g1, g1.width, grasps[1]):
+            return None  # every second grasp's gripper hits the first's, at any pose
         w1 = self.width_open(g1, pick=True)
         for n1 in self.nodes(A, g1, "table")[0]:
             self._tick()
@@ -389,10 +434,12 @@ class _Search:
                 q_rel = closest_equivalent(hold.q_back, q_hold, self.cell.params)
                 carry = Motion("a: carry to handover 2", A, step1.q_retreat, q_hold, g1.width, g1,
                                B, self.home[B], self.home_width, None, self.T_lift)
-                if not self.motion_ok(carry):
-                    continue
+                # As in _handover_3: the carry, a long motion, is checked only once some second
+                # grasp fits at this hold; most holds have none.
+                carry_ok = None
                 T2 = self.poses[h2]
-                for g2 in self.by_probability([g1], self.order_grasps(B, grasps[1], T2, g1)):
+                cands = self.clear_of(g1, g1.width, self.order_grasps(B, grasps[1], T2, g1))
+                for g2 in self.by_probability([g1], cands):
                     w2 = self.width_open(g2)
                     for n2 in self.nodes(B, g2, "handover")[h2]:
                         self._tick()
@@ -401,6 +448,10 @@ class _Search:
                                 and self.state_ok({A: ArmState(q_hold, g1.width),
                                                    B: ArmState(n2.q_back, w2)})):
                             continue
+                        if carry_ok is None:
+                            carry_ok = self.motion_ok(carry)
+                        if not carry_ok:
+                            break
                         m2 = [
                             Motion("b: approach 2", B, self.home[B], n2.q_back, w2, None, A,
                                    q_hold, g1.width, g1, T2),
@@ -416,6 +467,8 @@ class _Search:
                         found = self._handover_3(grasps, step1, step2, h2, [*motions, carry, *m2])
                         if found is not None:
                             return found
+                    if carry_ok is False:
+                        break
         return None
 
     def _handover_3(self, grasps, step1, step2, h2, motions):
@@ -438,8 +491,8 @@ class _Search:
                 # The carry is checked only once some third grasp fits at this hold: most
                 # holds have none, and a long carry motion is the costliest check.
                 carry_ok = True if h3 == h2 else None
-                for g3 in self.by_probability([step1.grasp, g2],
-                                              self.order_grasps(A, grasps[2], T3, g2)):
+                cands = self.clear_of(g2, g2.width, self.order_grasps(A, grasps[2], T3, g2))
+                for g3 in self.by_probability([step1.grasp, g2], cands):
                     w3 = self.width_open(g3)
                     for n3 in self.nodes(A, g3, "handover")[h3]:
                         self._tick()

@@ -242,3 +242,32 @@ def test_batched_motion_check_equals_the_check_at_every_sample():
         labels.append(expected)
     # The cases cover free motions and several kinds of collision.
     assert None in labels and len(set(labels)) >= 4, labels
+
+
+def test_colliding_grippers_make_every_configuration_pair_collide():
+    """grippers_collide is configuration free: where it says the grippers hit, every pair of IK
+    branches that puts the jaws at those poses collides ("arms"); the planner relies on it."""
+    cell, mesh = DualArmCell(), l_bar()
+    grasps = plan_grasps(mesh, HandE(), np.random.default_rng(0))
+    rng = np.random.default_rng(3)
+    T_obj = yaw_pose(*cell.handover_center, 0.4)
+    verdicts, pairs_checked = [], 0
+    for _ in range(60):
+        g1, g2 = (grasps[i] for i in rng.choice(len(grasps), size=2, replace=False))
+        w1, w2 = g1.width, min(cell.gripper.stroke, g2.width + 0.012)
+        collide = cell.grippers_collide(g1.T_object_grasp, w1, g2.T_object_grasp, w2)
+        # The frame does not matter: the same answer in the world.
+        assert collide == cell.grippers_collide(T_obj @ g1.T_object_grasp, w1,
+                                                T_obj @ g2.T_object_grasp, w2)
+        verdicts.append(collide)
+        if not collide:
+            continue
+        qa, va = cell.ik_grasp("a", (T_obj @ g1.T_object_grasp)[None])
+        qb, vb = cell.ik_grasp("b", (T_obj @ g2.T_object_grasp)[None])
+        for i in np.nonzero(va[0])[0]:
+            for j in np.nonzero(vb[0])[0]:
+                states = {"a": ArmState(qa[0, i], w1), "b": ArmState(qb[0, j], w2)}
+                assert cell.collision(states, check_self=False, check_table=False) == "arms"
+                pairs_checked += 1
+    assert any(verdicts) and not all(verdicts), verdicts
+    assert pairs_checked > 0
