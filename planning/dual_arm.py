@@ -308,7 +308,7 @@ class DualArmCell:
         return None
 
     def grippers_collide(self, T_grasp_1: np.ndarray, width_1: float, T_grasp_2: np.ndarray,
-                         width_2: float) -> bool:
+                         width_2: float | np.ndarray) -> bool | np.ndarray:
         """Whether two grippers collide, each placed by its jaw pose in one common frame.
 
         The gripper is the part of an arm rigid with its jaw frame at a given opening: the last
@@ -318,22 +318,34 @@ class DualArmCell:
         a planner can run before any IK.
 
         Args:
-            T_grasp_1: ``(4, 4)`` first jaw pose, any frame (the same for both), m.
+            T_grasp_1: ``(4, 4)`` first jaw pose, any frame (the same for all), m.
             width_1: First gripper's opening, m.
-            T_grasp_2: ``(4, 4)`` second jaw pose, same frame, m.
-            width_2: Second gripper's opening, m.
+            T_grasp_2: ``(4, 4)`` second jaw pose, same frame, m; or ``(N, 4, 4)`` poses of N
+                second grippers, each tested against the first.
+            width_2: Second gripper's opening, m; ``(N,)`` with ``(N, 4, 4)`` poses.
+
+        Returns:
+            ``bool``, or ``(N,)`` bool for ``N`` second grippers.
         """
-        (G1, r), (G2, _) = self._gripper_geoms(width_1), self._gripper_geoms(width_2)
-        T1, T2 = np.asarray(T_grasp_1) @ G1, np.asarray(T_grasp_2) @ G2
-        d2 = np.sum((T1[:, None, :3, 3] - T2[None, :, :3, 3]) ** 2, axis=-1)
+        T_grasp_2 = np.asarray(T_grasp_2, dtype=float)
+        single = T_grasp_2.ndim == 2
+        T2s = T_grasp_2[None] if single else T_grasp_2
+        widths = np.broadcast_to(np.asarray(width_2, dtype=float), (len(T2s),))
+        G1, r = self._gripper_geoms(width_1)
+        T1 = np.asarray(T_grasp_1, dtype=float) @ G1  # (G, 4, 4)
+        T2 = T2s[:, None] @ np.stack([self._gripper_geoms(w)[0] for w in widths])  # (N, G, 4, 4)
+        d2 = np.sum((T1[None, :, None, :3, 3] - T2[:, None, :, :3, 3]) ** 2, axis=-1)
+        near = d2 <= (r[:, None] + r[None, :]) ** 2  # bounding spheres, (N, G, G)
+        out = np.zeros(len(T2s), dtype=bool)
         req, res = coal.CollisionRequest(), coal.CollisionResult()
         shapes = self._gripper_shapes
-        for i, j in zip(*np.nonzero(d2 <= (r[:, None] + r[None, :]) ** 2), strict=True):
+        for n, i, j in zip(*np.nonzero(near), strict=True):
+            if out[n]:
+                continue
             res.clear()
-            if coal.collide(shapes[i], _transform(T1[i]), shapes[j], _transform(T2[j]),
-                            req, res) > 0:
-                return True
-        return False
+            out[n] = coal.collide(shapes[i], _transform(T1[i]), shapes[j],
+                                  _transform(T2[n, j]), req, res) > 0
+        return bool(out[0]) if single else out
 
     def _gripper_geoms(self, width: float) -> tuple[np.ndarray, np.ndarray]:
         """``(G, 4, 4)`` poses in the jaw frame of the gripper geometries, and their radii."""

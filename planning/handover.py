@@ -313,17 +313,15 @@ class _Search:
         it is dropped before any IK, robust check or expansion (counted under ``"arms"``
         unless ``count`` is false). The test is memoised per pair.
         """
-        out = []
-        for g in candidates:
-            key = (id(held), id(g))
-            clear = self._clear.get(key)
-            if clear is None:
-                clear = self._clear[key] = not self.cell.grippers_collide(
-                    held.T_object_grasp, held_width, g.T_object_grasp, self.width_open(g))
-            if not clear and count:
-                self.fails["arms"] += 1
-            if clear:
-                out.append(g)
+        new = [g for g in candidates if (id(held), id(g)) not in self._clear]
+        if new:
+            hit = self.cell.grippers_collide(
+                held.T_object_grasp, held_width, np.array([g.T_object_grasp for g in new]),
+                np.array([self.width_open(g) for g in new]))
+            self._clear.update(((id(held), id(g)), not h) for g, h in zip(new, hit, strict=True))
+        out = [g for g in candidates if self._clear[(id(held), id(g))]]
+        if count:
+            self.fails["arms"] += len(candidates) - len(out)
         return out
 
     def width_open(self, g: Grasp, *, pick: bool = False) -> float:
@@ -398,8 +396,6 @@ class _Search:
 
     def _first(self, grasps, g1):
         A, B = self.arm_a, self.arm_b
-        if not self.clear_of(g1, g1.width, grasps[1]):
-            return None  # every second grasp's gripper hits the first's, at any pose
         w1 = self.width_open(g1, pick=True)
         for n1 in self.nodes(A, g1, "table")[0]:
             self._tick()
@@ -427,6 +423,8 @@ class _Search:
     def _handover_2(self, grasps, step1, motions):
         A, B = self.arm_a, self.arm_b
         g1 = step1.grasp
+        if not self.clear_of(g1, g1.width, grasps[1]):
+            return None  # every second grasp's gripper hits the first's, at any pose
         for h2 in self.order_poses(A, g1):
             for hold in self.nodes(A, g1, "handover")[h2]:
                 self._tick()

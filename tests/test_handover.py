@@ -271,3 +271,12 @@ def test_colliding_grippers_make_every_configuration_pair_collide():
                 pairs_checked += 1
     assert any(verdicts) and not all(verdicts), verdicts
     assert pairs_checked > 0
+    # The batched form (one holder against many receivers) gives the same verdicts.
+    held = grasps[0]
+    others = grasps[1:80]
+    widths = np.array([min(cell.gripper.stroke, g.width + 0.012) for g in others])
+    batch = cell.grippers_collide(held.T_object_grasp, held.width,
+                                  np.array([g.T_object_grasp for g in others]), widths)
+    single = [cell.grippers_collide(held.T_object_grasp, held.width, g.T_object_grasp, w)
+              for g, w in zip(others, widths, strict=True)]
+    assert batch.tolist() == single and any(single) and not all(single)
