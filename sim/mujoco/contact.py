@@ -30,7 +30,12 @@ class ContactSettings:
         solver_iterations: Main solver iterations.
         pad_condim: Contact dimensionality of pads and object (1, 3, 4 or 6; 6 adds rolling
             friction, which saturates the friction cone of flat-pad contacts).
-        friction: ``(sliding, torsional, rolling)`` friction of the pads (rubber).
+        friction: ``(sliding, torsional, rolling)`` friction of the pads. Sliding 0.5: a
+            rigid flat pad of half-width ``a`` that pinches a slightly turned part of width
+            ``w`` on two edges lets it turn flat (and a single pad pushing it on the table
+            turns it flat) only if the friction is below ``2a/w``, 0.525 for 21 mm pads on
+            40 mm; with 1.0 such parts stayed pinched (``docs/simulation.md``, "Why parts
+            stayed pinched and turned in the holder"). Torsional ``0.383 * 21 mm * 0.5``.
         object_friction: ``(sliding, torsional, rolling)`` of the object and the table; MuJoCo
             takes the larger of two geoms' values, so pads grip with ``friction`` while the
             object slides on the table with this one.
@@ -57,7 +62,7 @@ class ContactSettings:
     noslip_iterations: int = 2
     solver_iterations: int = 50
     pad_condim: int = 4
-    friction: tuple[float, float, float] = (1.0, 0.008, 1e-4)
+    friction: tuple[float, float, float] = (0.5, 0.004, 1e-4)
     object_friction: tuple[float, float, float] = (0.3, 0.001, 1e-5)
     solref: tuple[float, float] = (0.002, 1.0)
     solimp: tuple[float, float, float, float, float] = (0.99, 0.999, 5e-4, 0.5, 2.0)
