@@ -9,14 +9,18 @@ import math
 
 import numpy as np
 
+from sim.mujoco.contact import ContactSettings
 from sim.mujoco.episode import Outcome, run_episode
 
 
 def test_a_grasp_closed_on_the_edges_ends_off_face():
     # L bar, seed 100030, 5 mm / 5 deg: the table yaw was 13.8 deg, grasp 1 closed on the
-    # bar's edges. It used to end SUCCESS with every estimate 1.0 mm / 12.6 deg off.
+    # bar's edges. It used to end SUCCESS with every estimate 1.0 mm / 12.6 deg off. With the
+    # pad friction of 1.0 it was made with: at the default 0.5 the bar seats and the episode
+    # succeeds (docs/simulation.md, "Why parts stayed pinched and turned in the holder").
     r = run_episode("l_bar", 100030, placement_sigma_position=0.005,
-                    placement_sigma_yaw=math.radians(5))
+                    placement_sigma_yaw=math.radians(5),
+                    contact=ContactSettings(friction=(1.0, 0.008, 1e-4)))
     assert r.outcome is Outcome.OFF_FACE and "grasp 1" in r.message
     assert r.checks.width_error[0] > 2e-3 and r.checks.width_error[2] > 4e-3
     assert abs(r.checks.width_error[1]) < 1e-4  # grasp 2 conformed on its faces

@@ -8,6 +8,7 @@ from scipy.spatial.transform import Rotation
 
 from estimator import se3
 from planning.dual_arm import DualArmCell
+from planning.gripper import HandE
 from planning.objects import diamond_l, l_bar
 from planning.paper_grasps import paper_grasps
 from planning.ur_kinematics import URKinematics
@@ -192,3 +193,35 @@ def test_bad_contact_settings_are_rejected():
         ContactSettings(cone="round")
     with pytest.raises(SceneError, match="condim"):
         ContactSettings(pad_condim=5)
+
+
+def _pinched_width(width, friction, yaw_deg=1.0, seconds=0.5):
+    """Opening, m, of a mocap hand squeezing a box turned ``yaw_deg`` between its pads."""
+    box = object_model(trimesh.creation.box((0.04, width, 0.02)))
+    T_world_object = np.eye(4)
+    T_world_object[:3, :3] = Rotation.from_euler("z", yaw_deg, degrees=True).as_matrix()
+    settings = ContactSettings(friction=friction)
+    model = mujoco.MjModel.from_xml_string(
+        floating_hand_xml(box, T_world_object, np.eye(4), settings=settings, gravity=False))
+    data = mujoco.MjData(model)
+    ix = SceneIndex.of(model, "h_", arm=False)
+    data.qpos[ix.finger_qpos] = 0.5 * width + 1.5e-3
+    for _ in range(round(seconds / settings.timestep)):
+        data.ctrl[ix.finger_ctrl] = -40.0
+        mujoco.mj_step(model, data)
+    return 2.0 * float(data.qpos[ix.finger_qpos].mean())
+
+
+@pytest.mark.parametrize("width", [0.025, 0.03, 0.04])
+def test_a_pinched_part_seats_only_below_the_pad_friction_limit(width):
+    # Flat pads of width 2a closing on a part turned in their plane pinch it on two edges; it
+    # turns flat only if the friction is below 2a/w (docs/simulation.md, "Why parts stayed
+    # pinched and turned in the holder"). The default pad friction is below it for w <= 40 mm.
+    limit = HandE().pad_width / width
+    seated = _pinched_width(width, (limit - 0.05, 0.004, 1e-4))
+    pinched = _pinched_width(width, (limit + 0.05, 0.004, 1e-4))
+    assert abs(seated - width) < 3e-5
+    assert pinched - width > 6e-5
+    default = ContactSettings().friction
+    assert default[0] < limit
+    assert abs(_pinched_width(width, default) - width) < 3e-5
