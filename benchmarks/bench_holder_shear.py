@@ -1,10 +1,11 @@
 """The holding hand's locked-in pad shear, and what it does to the handovers (issue 12).
 
 For each episode: the outcome, the gtsam error against MuJoCo's truth, the slip in hand b, and
-the *shear* of each pad of the holding hand just before the receiving hand closes: the
+the *shear* of each pad of the holding hand just before the receiving hand's pads touch: the
 tangential part of the pad's net contact force, in the holder's jaw frame (N). The two pads'
 shears point opposite ways, so they cancel on the object: an internal force of the grasp that
-uses up its friction cone (docs/simulation.md, "Why a light part turns in the holder").
+uses up its friction cone (docs/simulation.md, "Why parts stayed pinched and turned in
+the holder").
 
 Run: ``python benchmarks/bench_holder_shear.py --object box_mm.stl --scale 0.001 --seeds 10
 --first 1000 [--clearance-mm 0] [--contact '{"noslip_iterations": 0, "impratio": 100.0}']
@@ -25,11 +26,14 @@ from estimator import se3
 
 
 class ShearProbe:
-    """``on_step`` callback: the last pad shear of each arm's pads, N, every ``every`` steps."""
+    """``on_step`` callback: each pad's shear, N, every ``every`` steps, and the holder's shear
+    at the last sample before the other hand's pads first touch the object (``before``)."""
 
     def __init__(self, every: int = 10) -> None:
         self.every, self.n, self.last = every, 0, {}
         self.index: dict | None = None
+        self.before: list[dict[str, float]] = []
+        self.last_touch: dict[str, float] = {}
 
     def __call__(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
         from sim.mujoco.scene import SceneIndex, site_pose
@@ -54,30 +58,28 @@ class ShearProbe:
                         key = (arm, pads.index(g))
                         force[key] = force.get(key, 0.0) + f_jaw
         # The jaw axis is y: the shear is the x and z components.
-        self.last = {k: float(np.hypot(v[0], v[2])) for k, v in force.items()}
+        shear = {k: float(np.hypot(v[0], v[2])) for k, v in force.items()}
+        touching = {a for a, _ in shear}
+        before = {a for a, _ in self.last}
+        for arm in touching - before:
+            # A new closing, not a contact point that comes back within the same one.
+            held = {f"{a}{p}": v for (a, p), v in self.last.items() if a != arm}
+            if held and data.time - self.last_touch.get(arm, -math.inf) > 1.0:
+                self.before.append(held)
+        for arm in touching:
+            self.last_touch[arm] = data.time
+        self.last = shear
 
 
 def one_episode(obj, seed: int, contact: dict, clearance: float) -> dict:
     from sim.mujoco.contact import ContactSettings
-    from sim.mujoco.episode import _Runner, run_episode
+    from sim.mujoco.episode import run_episode
 
     probe = ShearProbe()
-    before = []
-    close = _Runner.close
-
-    def close_and_probe(self, arm, *, admittance, expected_width):
-        if self.holder is not None:
-            before.append({f"{a}{p}": s for (a, p), s in probe.last.items() if a == self.holder})
-        return close(self, arm, admittance=admittance, expected_width=expected_width)
-
-    _Runner.close = close_and_probe
-    try:
-        r = run_episode(obj, seed=seed, on_step=probe, planning_clearance=clearance,
-                        contact=ContactSettings(**contact))
-    finally:
-        _Runner.close = close
+    r = run_episode(obj, seed=seed, on_step=probe, planning_clearance=clearance,
+                    contact=ContactSettings(**contact))
     row = {"seed": seed, "outcome": r.outcome.name, "message": r.message,
-           "holder_shear_N": before, "width_mm": [g.width * 1e3 for g in r.grasps]}
+           "holder_shear_N": probe.before, "width_mm": [g.width * 1e3 for g in r.grasps]}
     if r.estimates:
         dp, dr = se3.relative_error(r.T_ref_object_true, r.estimates["gtsam"].T_ref_object)
         row |= {"dp_mm": dp * 1e3, "dr_deg": math.degrees(dr),
