@@ -9,8 +9,10 @@ import math
 
 import numpy as np
 
+from planning.dual_arm import DualArmCell
+from planning.objects import l_bar
 from sim.mujoco.contact import ContactSettings
-from sim.mujoco.episode import Outcome, run_episode
+from sim.mujoco.episode import Outcome, plan_episode, run_episode
 
 
 def test_a_grasp_closed_on_the_edges_ends_off_face():
@@ -34,9 +36,17 @@ def test_a_grasp_closed_on_the_edges_ends_off_face():
 
 
 def test_a_slide_in_the_holding_hand_between_readings_ends_slipped():
-    # Diamond L, seed 100043, no placement error: while hand b carried the object to handover 3
-    # it crept 0.58 mm along b's pads; the estimate used to be 0.47 mm off, SUCCESS.
-    r = run_episode("diamond_l", 100043, placement_sigma_position=0.0, placement_sigma_yaw=0.0)
+    # Found on the diamond L (seed 100043, no placement error, planner of 2026-12-15): hand b
+    # crept 0.58 mm along its pads while carrying the object to handover 3, and the episode
+    # ended SUCCESS with the estimate 0.47 mm off. That plan is no longer the one the search
+    # finds first, so the same creep is made here on purpose: pad friction 0.08 (0.5 is the
+    # default) on the L bar's seed-1 plan lets hand b creep between grasps 2 and 3 by less than
+    # the 1 mm at which MuJoCo's truth would call it a slip, and only the pads sense it.
+    cell = DualArmCell()
+    plan = plan_episode(l_bar(), cell, np.random.default_rng(1))
+    creep = ContactSettings(friction=(0.08, 4e-3, 1e-6), object_friction=(0.08, 4e-3, 1e-6))
+    r = run_episode("l_bar", seed=1, plan=plan, contact=creep, joint_speed=2.5,
+                    settle_time=0.1, min_motion_time=0.2)
     assert r.outcome is Outcome.SLIPPED and "sensed" in r.message
     assert r.checks.holder_slide[2] > 2.5e-4 and np.all(np.abs(r.checks.width_error) < 1e-4)
-    assert 0.5e-3 < r.slip[0] < 1e-3  # MuJoCo's truth: moved, below the 1 mm truth threshold
+    assert 0.3e-3 < r.slip[0] < 1e-3  # MuJoCo's truth: moved, below the 1 mm truth threshold
