@@ -91,7 +91,9 @@ class NoHandoverPlanError(PlanningError, RuntimeError):
     Attributes:
         counts: Stage name to number of failed nodes: ``"ik"`` (no IK branch in the limits),
             ``"collision"`` (every branch of a single arm collides), ``"arms"`` (the two arms or
-            the object between them collide), ``"motion"`` (an interpolated motion collides).
+            the object between them collide), ``"motion"`` (an interpolated motion collides),
+            ``"subtree"`` (a first grasp's subtree budget ran out) and, for four-grasp plans,
+            ``"fourth"`` (a three-grasp prefix for which no fourth grasp was feasible).
     """
 
     def __init__(self, message: str, counts: dict[str, int]) -> None:

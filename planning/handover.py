@@ -1,7 +1,9 @@
 """Handover regrasp search (paper, Fig. 3): three grasps of a triplet on two arms.
 
 Grasp 1 (arm ``"a"``) picks the object from the table, grasp 2 (arm ``"b"``) takes it from
-``"a"`` at a handover pose, grasp 3 (``"a"`` again) takes it back at a handover pose. The search
+``"a"`` at a handover pose, grasp 3 (``"a"`` again) takes it back at a handover pose. With
+``n_grasps=4`` (calibration sequences, a-b-a-b) arm ``"b"`` then takes it once more, at grasp
+3's pose, with a grasp of one of arm ``"a"``'s groups (:meth:`_Search._handover_4`). The search
 is depth first over triplets (and the orders of their groups), grasps within each group,
 candidate handover object poses and IK branches, and returns the first plan whose every
 configuration and every joint-space motion between them is collision free. Single-arm results
@@ -466,9 +468,58 @@ class _Search:
                             continue
                         step3 = GraspStep(A, g3, 2, T3, w3, q_app, q_g3, q_g3, B, q_hold, q_rel)
                         prefix = [carry] if h3 != h2 else []
-                        return [step1, step2, step3], [*motions, *prefix, *m3]
+                        steps, done = [step1, step2, step3], [*motions, *prefix, *m3]
+                        if self.cfg.n_grasps == 3:
+                            return steps, done
+                        found = self._handover_4(grasps, steps, h3, done)
+                        if found is not None:
+                            return found
                     if carry_ok is False:
                         break
+        return None
+
+
+    def _handover_4(self, grasps, steps, h3, motions):
+        """Grasp 4 (``HandoverConfig.n_grasps=4``): arm b takes the object back from arm a.
+
+        At grasp 3's object pose (arm a holds still, no carry), with a grasp of one of the
+        groups arm a used (grasp 1's, then grasp 3's): a fourth jaw axis parallel to one that
+        arm a measured makes the jaw-axis offsets redundant, and the redundant equation compares
+        an offset read by arm a with one read by arm b, so it sees arm b's base translation
+        along that axis. A grasp of arm b's own group would compare arm b with itself: no
+        translation information (tests/test_calibration_loop.py).
+        """
+        A, B = self.arm_a, self.arm_b
+        step3 = steps[2]
+        g3, q_rel3 = step3.grasp, step3.q_holder_retreat
+        T4 = step3.T_world_object
+        held = ArmState(step3.q_grasp, g3.width)
+        chain = [s.grasp for s in steps]
+        for group in (0, 2):
+            candidates = [g for g in self.order_grasps(B, grasps[group], T4, g3) if g is not g3]
+            for g4 in self.by_probability(chain, candidates):
+                w4 = self.width_open(g4)
+                for n4 in self.nodes(B, g4, "handover")[h3]:
+                    self._tick()
+                    q_app = closest_equivalent(n4.q_back, q_rel3, self.cell.params)
+                    q_g4 = closest_equivalent(n4.q_grasp, q_app, self.cell.params)
+                    if not (self.state_ok({A: held, B: ArmState(q_g4, w4)})
+                            and self.state_ok({A: held, B: ArmState(q_app, w4)})):
+                        continue
+                    m4 = [
+                        Motion("b: approach 4", B, q_rel3, q_app, w4, None, A, step3.q_grasp,
+                               g3.width, g3, T4),
+                        Motion("b: grasp 4", B, q_app, q_g4, w4, None, A, step3.q_grasp,
+                               g3.width, g3, T4),
+                        Motion("a: release 4", A, step3.q_grasp, step3.q_approach,
+                               self.width_open(g3), None, B, q_g4, g4.width, g4, T4),
+                    ]
+                    if not self.motions_ok(m4):
+                        continue
+                    step4 = GraspStep(B, g4, group, T4, w4, q_app, q_g4, q_g4, A,
+                                      step3.q_grasp, step3.q_approach)
+                    return [*steps, step4], [*motions, *m4]
+        self.fails["fourth"] += 1
         return None
 
 
@@ -501,7 +552,7 @@ def plan_handover(
     rng: np.random.Generator,
     **config: object,
 ) -> RegraspPlan:
-    """Search the first feasible three-grasp handover plan over ranked triplets.
+    """Search the first feasible three-grasp (or four-grasp) handover plan over ranked triplets.
 
     Args:
         triplets: Ranked triplets (best first), e.g. from ``planning.rank_triplets``.
@@ -564,8 +615,9 @@ def plan_handover(
         _log.info("handover plan found after %d expansions, %.3f s", plan.expansions,
                   plan.planning_time)
         return plan
-    counts = {k: search.fails.get(k, 0) for k in ("ik", "collision", "arms", "motion",
-                                                   "subtree")}
+    stages = ("ik", "collision", "arms", "motion", "subtree") + (
+        ("fourth",) if cfg.n_grasps == 4 else ())
+    counts = {k: search.fails.get(k, 0) for k in stages}
     detail = ", ".join(f"{k}={v}" for k, v in counts.items())
     why = f"search budget of {cfg.max_expansions} expansions exhausted" if exhausted else (
         f"all {len(triplets)} triplets tried")
@@ -590,7 +642,7 @@ def _search_triplets(search: _Search, triplets: Sequence[Triplet], shuffles, cfg
                 probs = None
                 if search.checker is not None:
                     chain = [s.grasp for s in steps]
-                    probs = tuple(search.robust(chain[: k + 1])[1] for k in range(3))
+                    probs = tuple(search.robust(chain[: k + 1])[1] for k in range(len(chain)))
                 steps = [_with_group(s, order[s.group_index]) for s in steps]
                 return RegraspPlan(tuple(steps), tuple(motions), triplet, tuple(order), T_table,
                                    {k: v.copy() for k, v in cell.q_home.items()},

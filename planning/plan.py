@@ -58,6 +58,11 @@ class HandoverConfig:
             for the next candidate instead of eating the whole ``max_expansions``.
         robust_window: The search orders candidates by success probability within windows of
             this many (in the heuristic order), so only reached candidates are checked.
+        n_grasps: Grasps in the plan: 3 (the paper's sequence a-b-a) or 4 (a-b-a-b: after
+            grasp 3, arm ``b`` takes the object back from arm ``a`` at the same object pose,
+            with a grasp of one of the groups arm ``a`` used; the fourth jaw axis makes the
+            three jaw-axis offsets redundant, so a base translation of arm ``b`` becomes
+            observable, docs/planner.md).
     """
 
     approach_distance: float = 0.06
@@ -75,8 +80,12 @@ class HandoverConfig:
     min_contact_fraction: float = 0.6
     subtree_budget: int = 400
     robust_window: int = 16
+    n_grasps: int = 3
 
     def __post_init__(self) -> None:
+        if (isinstance(self.n_grasps, bool) or not isinstance(self.n_grasps, int | np.integer)
+                or self.n_grasps not in (3, 4)):
+            raise ConfigError(f"HandoverConfig.n_grasps must be 3 or 4, got {self.n_grasps!r}")
         for name in ("approach_distance", "lift_height", "max_joint_step", "max_branch_jump"):
             if not getattr(self, name) > 0:
                 raise ConfigError(f"HandoverConfig.{name} must be > 0, got {getattr(self, name)!r}")
@@ -168,10 +177,10 @@ class Motion:
 
 @dataclass(frozen=True, eq=False)
 class RegraspPlan:
-    """A feasible three-grasp handover plan, ready to execute.
+    """A feasible three- or four-grasp handover plan, ready to execute.
 
     Attributes:
-        steps: The three grasps in execution order.
+        steps: The grasps in execution order (3, or 4 with ``HandoverConfig.n_grasps=4``).
         motions: Every motion of the plan, in order; finger closing/opening happens between
             motions (an arm's width changes between consecutive motions).
         triplet: The triplet the grasps come from.
@@ -189,7 +198,7 @@ class RegraspPlan:
         belief: The belief the plan was checked against.
     """
 
-    steps: tuple[GraspStep, GraspStep, GraspStep]
+    steps: tuple[GraspStep, ...]
     motions: tuple[Motion, ...]
     triplet: Triplet
     group_order: tuple[int, int, int]
@@ -198,8 +207,8 @@ class RegraspPlan:
     expansions: int = 0
     planning_time: float = 0.0
     failures: dict[str, int] = field(default_factory=dict)
-    step_probabilities: tuple[float, float, float] | None = None
-    certificate: tuple[float, float, float] | None = None
+    step_probabilities: tuple[float, ...] | None = None
+    certificate: tuple[float, ...] | None = None
     belief: PlacementBelief | None = None
 
     @property

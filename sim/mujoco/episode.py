@@ -7,7 +7,10 @@ error the planner does not know, and executes the plan with the two simulated ar
 1. arm ``a`` closes grasp 1 on the table by position control (the pads push the object flat),
    lifts it and carries it to the handover pose;
 2. arm ``b`` closes grasp 2 under Cartesian admittance and holds; ``a`` opens and backs off;
-3. ``a`` closes grasp 3 under admittance; ``b`` opens and backs off; ``a`` holds on.
+3. ``a`` closes grasp 3 under admittance; ``b`` opens and backs off; ``a`` holds on;
+4. only for a four-grasp plan (``planning.plan.HandoverConfig.n_grasps=4``, the calibration
+   sequences of :mod:`sim.mujoco.calibration_loop`): ``b`` closes grasp 4 under admittance
+   where ``a`` holds the object; ``a`` opens and backs off; ``b`` holds on.
 
 Measurements use the joint encoders only: every jaw pose is the forward kinematics of the
 arm's joint positions (``DualArmCell.fk_grasp``), never a MuJoCo body pose. MuJoCo's poses are
@@ -18,6 +21,8 @@ has conformed, ``ref = J1(t2)``. The object is fixed in it while ``a`` holds. Gr
 ``inv(J1(t2)) J2(t2)``; grasp 3 is chained through the hand that then holds the object,
 ``T_ref_g3 = T_ref_g2 inv(J2(t3)) J3(t3)``: valid as long as the object does not move in hand
 ``b`` between ``t2`` and ``t3``, which the episode checks (outcome ``SLIPPED`` otherwise).
+Grasp 4 is chained through hand ``a`` in the same way, ``T_ref_g4 = T_ref_g3 inv(J3(t4))
+J4(t4)``, with the same check on the object in hand ``a`` between ``t3`` and ``t4``.
 
 This module holds the simulation loop and the control sequence; the configuration and result
 types are defined in :mod:`sim.mujoco.episode_types` and the planning and placement before the run
@@ -365,7 +370,8 @@ def run_episode(
         if slip[0] > cfg.slip_position or slip[1] > cfg.slip_rotation:
             raise _EpisodeFailedError(Outcome.SLIPPED,
                            f"object moved {slip[0] * 1e3:.3f} mm / {math.degrees(slip[1]):.3f} "
-                           f"deg in hand b between the handovers")
+                           f"deg in hand {'b' if len(records) < 4 else 'b or a'} between "
+                           f"the handovers")
     except _EpisodeFailedError as f:
         outcome, message = f.outcome, str(f)
         if len(records) >= 2 and not observations:
@@ -381,8 +387,11 @@ def run_episode(
         covs = reading_covariances(grasps, cell, errors, regrasp)
         if errors.encoder_sigma > 0:
             observations = declare_observation_sigmas(observations, grasps, covs, cell)
+        # The paper's closed form takes exactly three grasps (a four-grasp calibration
+        # sequence has the others).
         estimates = {name: estimator.estimate(observations, method=name)
-                     for name in estimator.METHODS}
+                     for name in estimator.METHODS
+                     if name != "paper" or len(observations) == 3}
         estimates["handover_graph"] = handover_estimate(grasps, covs, cell)
     return EpisodeResult(outcome, message, observations, T_ref_true, estimates, records, slip,
                          T_placed, T_assumed, regrasp, float(runner.data.time), wall,
@@ -408,7 +417,7 @@ def _check_arguments(*, cell: object, plan: object, on_step: object, errors: obj
 
 def _execute(r: _Runner, plan: RegraspPlan, cfg: EpisodeConfig,
              records: list[GraspRecord]) -> None:
-    s1, s2, s3 = plan.steps
+    s1, s2, s3 = plan.steps[:3]
     motions = {m.label: m for m in plan.motions}
     a, b = s1.arm, s2.arm
     r.open(a, s1.width_open)
@@ -437,6 +446,18 @@ def _execute(r: _Runner, plan: RegraspPlan, cfg: EpisodeConfig,
     r.holder = a
     r.move(b, s3.q_holder_retreat)
     r.wait(0.3)
+    if len(plan.steps) > 3:
+        # Calibration sequence a-b-a-b: b takes the object back where a holds it (no carry).
+        s4 = plan.steps[3]
+        r.open(b, s4.width_open)
+        r.move(b, s4.q_approach)
+        r.move(b, s4.q_grasp)
+        records.append(_grasp(r, b, s4, cfg, admittance=cfg.admittance, holder=a))
+        r.holder = None
+        r.open(a, s3.width_open)
+        r.holder = b
+        r.move(a, s4.q_holder_retreat)
+        r.wait(0.3)
 
 
 def _grasp(r: _Runner, arm: str, step, cfg: EpisodeConfig, *, admittance: bool,
@@ -495,5 +516,17 @@ def _observations(records: list[GraspRecord], plan: RegraspPlan, cfg: EpisodeCon
         held_t2 = se3.inverse(records[1].T_world_grasp_true) @ records[1].T_world_object_true
         held_t3 = se3.inverse(records[2].T_world_holder_true) @ records[2].T_world_object_true
         slip = motion_of(held_t2, held_t3)
+    if len(records) >= 4:
+        # Grasp 4 is chained through hand a, which holds the object from t3 to t4.
+        J3_t4 = records[3].T_world_holder
+        T_ref_world_4 = obs[2].T_ref_grasp @ se3.inverse(J3_t4)
+        obs.append(GraspObservation(
+            T_object_grasp=steps[3].grasp.T_object_grasp,
+            T_ref_grasp=T_ref_world_4 @ records[3].T_world_grasp,
+            T_ref_grasp_commanded=T_ref_world_4 @ records[3].T_world_grasp_commanded,
+            arm=steps[3].arm, **kw))
+        held_t3a = se3.inverse(records[2].T_world_grasp_true) @ records[2].T_world_object_true
+        held_t4 = se3.inverse(records[3].T_world_holder_true) @ records[3].T_world_object_true
+        slip = np.maximum(slip, motion_of(held_t3a, held_t4))
     return obs, T_true, slip
 

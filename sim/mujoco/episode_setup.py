@@ -121,8 +121,8 @@ def unreachable_steps(plan: RegraspPlan, T_world_object: np.ndarray, cell: DualA
     """Why the plan's joint configurations cannot be executed in ``cell`` ("" if they can).
 
     Every configuration must lie within the joint limits, and each grasp configuration must put
-    the jaw where the plan wants it: grasp 1 on the object at its assumed table pose, grasps 2
-    and 3 at their planned pose relative to the holding hand's planned configuration. A plan
+    the jaw where the plan wants it: grasp 1 on the object at its assumed table pose, every
+    later grasp at its planned pose relative to the holding hand's planned configuration. A plan
     made for another cell (other base poses, another tool offset) fails here instead of
     driving the arms to wrong poses.
     """
@@ -137,7 +137,7 @@ def unreachable_steps(plan: RegraspPlan, T_world_object: np.ndarray, cell: DualA
                     f"outside the joint limits")
     steps = plan.steps
     T_world_jaw = [T_world_object @ steps[0].grasp.T_object_grasp]
-    for k in (1, 2):
+    for k in range(1, len(steps)):
         held = steps[k - 1].grasp.T_object_grasp
         T_world_jaw.append(cell.fk_grasp(steps[k].holder, steps[k].q_holder) @ se3.inverse(held)
                            @ steps[k].grasp.T_object_grasp)

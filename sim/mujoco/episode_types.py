@@ -255,10 +255,12 @@ class EpisodeResult:
             never completed.
         estimates: Method name to :class:`estimator.PoseEstimate`, every method of
             :data:`estimator.METHODS` and ``"handover_graph"`` (the raw-reading graph,
-            :func:`sim.mujoco.handover_estimates.handover_estimate`); empty unless the episode
-            succeeded.
+            :func:`sim.mujoco.handover_estimates.handover_estimate`; ``"paper"`` only for
+            three grasps, it takes no other number); empty unless the episode succeeded.
         grasps: Per completed grasp its :class:`GraspRecord`.
-        slip: ``(2,)`` object motion in hand ``b`` between ``t2`` and ``t3`` ``[m, rad]``.
+        slip: ``(2,)`` object motion in hand ``b`` between ``t2`` and ``t3`` ``[m, rad]``
+            (four-grasp plans: the larger of it and the motion in hand ``a`` between ``t3`` and
+            ``t4``, per component).
         T_world_object_placed: ``(4, 4)`` true table pose before grasp 1, m.
         T_world_object_assumed: ``(4, 4)`` the planner's table pose, m.
         plan: The executed :class:`planning.plan.RegraspPlan` (``None`` if planning failed).
