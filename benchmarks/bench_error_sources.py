@@ -72,8 +72,8 @@ def _bias_study(seeds, args) -> None:
     cell = DualArmCell()
     em = ErrorModel(base_bias={"b": BASE_BIAS})
     t = time.perf_counter()
-    # The default candidates (8 handover centres x 2 planning seeds): 4 geometries of one seed
-    # left a rotation of the base unpinned (std 2.2 deg).
+    # The default candidates: four-grasp plans (a-b-a-b) at 2 handover centres x 2 planning
+    # seeds x 3 directions of the fourth jaw axis. Three-grasp plans never pin the translation.
     candidates = candidate_plans("l_bar")
     cal_runs = calibration_episodes("l_bar", args.calibration_episodes, errors=em,
                                     seed=seeds.start + 500, candidates=candidates, **CONTACT)
@@ -86,6 +86,10 @@ def _bias_study(seeds, args) -> None:
              f"{np.linalg.norm(d[3:]) * 1e3:.4f} mm; std rot "
              f"{np.degrees(cal.std_rotation).round(5).tolist()} deg, trans "
              f"{(cal.std_translation * 1e3).round(4).tolist()} mm",
+             f"  bias error components [rot deg; trans mm] "
+             f"{np.degrees(d[:3]).round(5).tolist()}; {(d[3:] * 1e3).round(4).tolist()}",
+             f"  candidates {len(candidates)}, grasps per chosen episode "
+             f"{[len(r.grasps) for r in cal_runs]}",
              "  unobservable: " + ("; ".join(cal.unobservable) or "none")]
     print("\n".join(lines), flush=True)
     before = run_error_study("l_bar", seeds, em, **CONTACT)
@@ -98,11 +102,19 @@ def _bias_study(seeds, args) -> None:
             lines.append(f"{title:12s} {m:15s} median error {np.median(p):.4f} mm / "
                          f"{np.median(r):.5f} deg (max {p.max():.4f} mm / {r.max():.5f} deg)")
     print("\n".join(lines))
-    _table1_rows(em, cal, range(3000, 3000 + args.table1_episodes))
     _save("bias_before", before, summarize(before), {})
     _save("bias_after", after, summarize(after), {"bias_error": d.tolist(),
+                                                  "bias_std": np.sqrt(np.diag(
+                                                      cal.covariance)).tolist(),
+                                                  "calibration_seeds": [
+                                                      seeds.start + 500,
+                                                      seeds.start + 499 + len(cal_runs)],
+                                                  "calibration_outcomes": [
+                                                      r.outcome.value for r in cal_runs],
                                                   "unobservable": list(cal.unobservable),
                                                   "lines": lines})
+    if args.table1_episodes > 0:
+        _table1_rows(em, cal, range(3000, 3000 + args.table1_episodes))
 
 
 def budget_sources() -> dict[str, ErrorModel]:

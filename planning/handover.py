@@ -482,24 +482,57 @@ class _Search:
     def _handover_4(self, grasps, steps, h3, motions):
         """Grasp 4 (``HandoverConfig.n_grasps=4``): arm b takes the object back from arm a.
 
-        At grasp 3's object pose (arm a holds still, no carry), with a grasp of one of the
-        groups arm a used (grasp 1's, then grasp 3's): a fourth jaw axis parallel to one that
-        arm a measured makes the jaw-axis offsets redundant, and the redundant equation compares
-        an offset read by arm a with one read by arm b, so it sees arm b's base translation
-        along that axis. A grasp of arm b's own group would compare arm b with itself: no
-        translation information (tests/test_calibration_loop.py).
+        With a grasp of one of the groups arm a used (grasp 1's, then grasp 3's): a fourth jaw
+        axis parallel to one that arm a measured makes the jaw-axis offsets redundant, and the
+        redundant equation compares an offset read by arm a with one read by arm b, so it sees
+        arm b's base translation along that axis (in the world, at grasp 4). A grasp of arm b's
+        own group would compare arm b with itself: no translation information
+        (tests/test_calibration_loop.py). At grasp 3's pose first (arm a holds still); with
+        ``fourth_jaw_axis`` the (pose, grasp) pairs whose jaw axis is most parallel to it come
+        first, and arm a carries the object to a pose other than grasp 3's.
         """
         A, B = self.arm_a, self.arm_b
         step3 = steps[2]
         g3, q_rel3 = step3.grasp, step3.q_holder_retreat
-        T4 = step3.T_world_object
-        held = ArmState(step3.q_grasp, g3.width)
         chain = [s.grasp for s in steps]
-        for group in (0, 2):
-            candidates = [g for g in self.order_grasps(B, grasps[group], T4, g3) if g is not g3]
-            for g4 in self.by_probability(chain, candidates):
-                w4 = self.width_open(g4)
-                for n4 in self.nodes(B, g4, "handover")[h3]:
+        pairs = []
+        poses = self.order_poses(A, g3, first=h3)
+        if self.cfg.fourth_jaw_axis is None:
+            poses = [h3]
+        for h4 in poses:
+            for group in (0, 2):
+                cands = [g for g in self.order_grasps(B, grasps[group], self.poses[h4], g3)
+                         if g is not g3]
+                pairs += [(h4, group, g) for g in cands]
+        if self.cfg.fourth_jaw_axis is not None:
+            d = np.asarray(self.cfg.fourth_jaw_axis, dtype=float)
+            d = d / np.linalg.norm(d)
+            align = [abs(float((self.poses[h][:3, :3] @ g.T_object_grasp[:3, 1]) @ d))
+                     for h, _, g in pairs]
+            # Rounded, so that equally aligned pairs keep the heuristic order (h3 first).
+            pairs = [pairs[i] for i in np.argsort(-np.round(align, 3), kind="stable")]
+        w3_open = self.width_open(g3)
+        for h4, group, g4 in pairs:
+            if self.checker is not None and self.chain_probability([*chain, g4]) < self.p_min:
+                continue
+            T4 = self.poses[h4]
+            if h4 == h3:
+                holds = [_Node(step3.q_grasp, step3.q_approach)]
+            else:
+                holds = self.nodes(A, g3, "handover")[h4]
+            w4 = self.width_open(g4)
+            for hold in holds:
+                self._tick()
+                q_hold = closest_equivalent(hold.q_grasp, step3.q_grasp, self.cell.params)
+                q_rel = closest_equivalent(hold.q_back, q_hold, self.cell.params)
+                held = ArmState(q_hold, g3.width)
+                prefix = []
+                if h4 != h3:
+                    carry = Motion("a: carry to handover 4", A, step3.q_grasp, q_hold, g3.width,
+                                   g3, B, q_rel3, steps[1].width_open, None,
+                                   step3.T_world_object)
+                    prefix = [carry]
+                for n4 in self.nodes(B, g4, "handover")[h4]:
                     self._tick()
                     q_app = closest_equivalent(n4.q_back, q_rel3, self.cell.params)
                     q_g4 = closest_equivalent(n4.q_grasp, q_app, self.cell.params)
@@ -507,17 +540,17 @@ class _Search:
                             and self.state_ok({A: held, B: ArmState(q_app, w4)})):
                         continue
                     m4 = [
-                        Motion("b: approach 4", B, q_rel3, q_app, w4, None, A, step3.q_grasp,
+                        *prefix,
+                        Motion("b: approach 4", B, q_rel3, q_app, w4, None, A, q_hold,
                                g3.width, g3, T4),
-                        Motion("b: grasp 4", B, q_app, q_g4, w4, None, A, step3.q_grasp,
-                               g3.width, g3, T4),
-                        Motion("a: release 4", A, step3.q_grasp, step3.q_approach,
-                               self.width_open(g3), None, B, q_g4, g4.width, g4, T4),
+                        Motion("b: grasp 4", B, q_app, q_g4, w4, None, A, q_hold, g3.width,
+                               g3, T4),
+                        Motion("a: release 4", A, q_hold, q_rel, w3_open, None, B, q_g4,
+                               g4.width, g4, T4),
                     ]
                     if not self.motions_ok(m4):
                         continue
-                    step4 = GraspStep(B, g4, group, T4, w4, q_app, q_g4, q_g4, A,
-                                      step3.q_grasp, step3.q_approach)
+                    step4 = GraspStep(B, g4, group, T4, w4, q_app, q_g4, q_g4, A, q_hold, q_rel)
                     return [*steps, step4], [*motions, *m4]
         self.fails["fourth"] += 1
         return None

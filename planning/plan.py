@@ -63,6 +63,12 @@ class HandoverConfig:
             with a grasp of one of the groups arm ``a`` used; the fourth jaw axis makes the
             three jaw-axis offsets redundant, so a base translation of arm ``b`` becomes
             observable, docs/planner.md).
+        fourth_jaw_axis: ``(3,)`` world direction (either sign) that the fourth grasp's jaw
+            axis should be parallel to: the direction of arm ``b``'s base translation the
+            sequence is to inform. The search then tries the (object pose, grasp) pairs of the
+            fourth grasp most aligned first, the object carried there by arm ``a`` if it is not
+            grasp 3's pose. ``None``: grasp 3's pose first, the grasps in heuristic order. Only
+            with ``n_grasps=4``.
     """
 
     approach_distance: float = 0.06
@@ -81,11 +87,23 @@ class HandoverConfig:
     subtree_budget: int = 400
     robust_window: int = 16
     n_grasps: int = 3
+    fourth_jaw_axis: tuple[float, float, float] | None = None
 
     def __post_init__(self) -> None:
         if (isinstance(self.n_grasps, bool) or not isinstance(self.n_grasps, int | np.integer)
                 or self.n_grasps not in (3, 4)):
             raise ConfigError(f"HandoverConfig.n_grasps must be 3 or 4, got {self.n_grasps!r}")
+        if self.fourth_jaw_axis is not None:
+            if self.n_grasps != 4:
+                raise ConfigError(f"HandoverConfig.fourth_jaw_axis={self.fourth_jaw_axis!r} "
+                                  f"needs n_grasps=4, got n_grasps={self.n_grasps!r}")
+            try:
+                d = np.asarray(self.fourth_jaw_axis, dtype=float)
+            except (TypeError, ValueError):
+                d = np.zeros(0)
+            if d.shape != (3,) or not np.all(np.isfinite(d)) or not np.linalg.norm(d) > 0:
+                raise ConfigError(f"HandoverConfig.fourth_jaw_axis must be a non-zero finite "
+                                  f"3-vector, got {self.fourth_jaw_axis!r}")
         for name in ("approach_distance", "lift_height", "max_joint_step", "max_branch_jump"):
             if not getattr(self, name) > 0:
                 raise ConfigError(f"HandoverConfig.{name} must be > 0, got {getattr(self, name)!r}")

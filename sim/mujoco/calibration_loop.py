@@ -5,9 +5,10 @@ transform of the world. :func:`estimator.calibrate_handover_bias` estimates it f
 readings of several handover sequences, if their geometry makes every direction of the bias
 observable. This module closes the loop in MuJoCo:
 
-* :func:`calibration_episodes` plans many candidate handovers (several handover centres, several
-  grasp-sampling seeds), predicts from each plan's *commanded* readings how much it tells about
-  the bias (the information matrix of the bias, i.e. the inverse of the covariance that
+* :func:`calibration_episodes` plans many candidate four-grasp handovers a-b-a-b (several
+  handover centres, grasp-sampling seeds and directions of the fourth jaw axis), predicts
+  from each plan's *commanded* readings how much it tells about the bias (the information
+  matrix of the bias, i.e. the inverse of the covariance that
   :func:`estimator.calibrate_handover_bias` gives on those noise-free readings), picks the
   ``n`` plans greedily by D-optimality (largest ``log det`` of the summed information) and runs
   them;
@@ -15,10 +16,15 @@ observable. This module closes the loop in MuJoCo:
 * ``sim.run_episode(..., calibration=result)`` then corrects that arm's readings before
   estimating (:func:`sim.mujoco.handover_estimates.apply_calibration`).
 
-Why the choice matters: within one handover the bias is seen through the receiving grasp's
-pinned components (3 of 6) and through the conjugation of the carried motion by the bias, which
-needs a rotation of the carrying hand; handovers at one place with one orientation leave
-directions unobservable. The selection is by information, not by luck: the returned episodes
+Why four grasps: with three, the three jaw-axis offsets fix the object position with no
+redundancy, so any translation of one arm's readings is absorbed by it and the base
+translation is never observable; only the tilts are redundant, and they see the rotation. A
+fourth grasp by arm b whose jaw axis is parallel to one arm a measured (planning.plan.
+HandoverConfig.n_grasps) adds one redundant offset equation that compares arm b's reading with
+arm a's: it pins the translation along that jaw axis in the world. Why the choice matters:
+one sequence pins one translation direction, so the chosen sequences must point their fourth
+jaw axes along three independent world directions, and the rotation needs handovers at several
+places and orientations. The selection is by information, not by luck: the returned episodes
 come with the predicted bias standard deviations (:func:`predicted_bias_std`).
 """
 
@@ -61,6 +67,15 @@ _ROUGH = (1e-4, 1e-3)
 #: +-8 cm sideways and in height, +-6 cm in depth.
 _OFFSETS = ((0, 0, 0), (0, 0.08, 0), (0, -0.08, 0), (0, 0, 0.08), (0, 0, -0.06),
             (0.06, 0, 0), (-0.06, 0, 0), (0, 0.06, 0.06))
+#: Handover-centre offsets of the four-grasp candidates: the cell's centre and 8 cm toward arm
+#: b. Measured (l_bar, planning seeds 0 and 1): a fourth jaw axis along the world y (the line
+#: between the bases) is planned at both; at 8 cm toward arm a and 8 cm up the search runs out
+#: of budget, and a search that fails costs minutes.
+_OFFSETS_FOUR = ((0, 0, 0), (0, -0.08, 0))
+
+#: Fourth jaw axes (world) of the candidate four-grasp plans: each pins the translation of arm
+#: b's base along itself.
+_AXES = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -92,23 +107,42 @@ def true_bias(errors: ErrorModel, cell: DualArmCell, arm: str) -> np.ndarray:
 
 
 def candidate_plans(obj: str | trimesh.Trimesh, *, cell: DualArmCell | None = None,
-                    seeds: Sequence[int] = (0, 1), offsets: Sequence = _OFFSETS,
-                    samples: int = 600, clearance: float = 2e-3) -> list[CalibrationPlan]:
-    """Plans at several handover centres and planning seeds (the infeasible are skipped)."""
+                    seeds: Sequence[int] = (0, 1), offsets: Sequence | None = None,
+                    samples: int = 600, clearance: float = 2e-3, n_grasps: int = 4,
+                    jaw_axes: Sequence[Sequence[float]] | None = _AXES
+                    ) -> list[CalibrationPlan]:
+    """Plans at several handover centres, planning seeds and fourth jaw axes (failures skipped).
+
+    ``n_grasps=4`` (default) plans the calibration sequence a-b-a-b
+    (:attr:`planning.plan.HandoverConfig.n_grasps`): with three grasps a base translation is
+    never observable. Each such sequence pins the translation along its fourth jaw axis (in the
+    world), so the candidates are planned once per direction of ``jaw_axes``
+    (:attr:`planning.plan.HandoverConfig.fourth_jaw_axis`; default the world axes; ``None``:
+    the planner's own order, which for the default cell never points the fourth jaw axis along
+    the line between the bases, leaving that translation unobservable). ``offsets``: the
+    handover-centre offsets, world, m; default ``_OFFSETS`` for three grasps and
+    ``_OFFSETS_FOUR`` for four.
+    """
     part = resolve_part(obj)
     cell = cell or DualArmCell()
+    axes = [None] if n_grasps == 3 or jaw_axes is None else list(jaw_axes)
+    if offsets is None:
+        offsets = _OFFSETS if n_grasps == 3 else _OFFSETS_FOUR
     out = []
     for off in offsets:
         center = np.asarray(cell.handover_center, dtype=float) + np.asarray(off, dtype=float)
         variant = dataclasses.replace(cell, handover_center=tuple(center))
         for s in seeds:
-            try:
-                plan, T = plan_episode(part.mesh, variant, np.random.default_rng(s),
-                                       samples=samples, clearance=clearance,
-                                       T_table_object=part.T_table_object)
-            except PlanningError:
-                continue
-            out.append(CalibrationPlan(plan, T, center, int(s)))
+            for axis in axes:
+                extra = {} if axis is None else {"fourth_jaw_axis": tuple(axis)}
+                try:
+                    plan, T = plan_episode(part.mesh, variant, np.random.default_rng(s),
+                                           samples=samples, clearance=clearance,
+                                           T_table_object=part.T_table_object,
+                                           n_grasps=n_grasps, **extra)
+                except PlanningError:
+                    continue
+                out.append(CalibrationPlan(plan, T, center, int(s)))
     return out
 
 
@@ -177,6 +211,7 @@ def calibration_episodes(obj: str | trimesh.Trimesh, n: int, *, errors: ErrorMod
     Args:
         obj: The object (as for :func:`sim.run_episode`).
         n: Number of episodes (<= 10 is enough for the default cell: docs/error_model.md).
+            They are four-grasp episodes (the default :func:`candidate_plans`).
         errors: The cell's error model (the bias to calibrate is in it).
         seed: Seeds the episodes ``seed, seed + 1, ...`` (placement error and sensor noise).
         arm: The arm whose base will be calibrated.
@@ -299,7 +334,9 @@ def calibrate_arm_base(results: Sequence[EpisodeResult], arm: str = "b", *,
         raise estimator.UnobservableBiasError(
             f"the episodes do not pin the bias of arm {arm!r}: " + "; ".join(result.unobservable)
             + ". With three grasps per episode a base translation is never observable (the "
-            "object position absorbs it): add a fourth grasp per episode; vary the handover "
-            "orientation between episodes for the rotation; or pass on_unobservable='flag'.",
+            "object position absorbs it): calibrate on four-grasp episodes (n_grasps=4, "
+            "calibration_episodes) whose fourth jaw axes span the world directions; vary the "
+            "handover orientation between episodes for the rotation; or pass "
+            "on_unobservable='flag'.",
             result.unobservable, result)
     return result

@@ -10,7 +10,8 @@ error the planner does not know, and executes the plan with the two simulated ar
 3. ``a`` closes grasp 3 under admittance; ``b`` opens and backs off; ``a`` holds on;
 4. only for a four-grasp plan (``planning.plan.HandoverConfig.n_grasps=4``, the calibration
    sequences of :mod:`sim.mujoco.calibration_loop`): ``b`` closes grasp 4 under admittance
-   where ``a`` holds the object; ``a`` opens and backs off; ``b`` holds on.
+   where ``a`` holds the object (carried to another handover pose first if the plan says so);
+   ``a`` opens and backs off; ``b`` holds on.
 
 Measurements use the joint encoders only: every jaw pose is the forward kinematics of the
 arm's joint positions (``DualArmCell.fk_grasp``), never a MuJoCo body pose. MuJoCo's poses are
@@ -449,6 +450,8 @@ def _execute(r: _Runner, plan: RegraspPlan, cfg: EpisodeConfig,
     if len(plan.steps) > 3:
         # Calibration sequence a-b-a-b: b takes the object back where a holds it (no carry).
         s4 = plan.steps[3]
+        if "a: carry to handover 4" in motions:
+            r.move(a, s4.q_holder)
         r.open(b, s4.width_open)
         r.move(b, s4.q_approach)
         r.move(b, s4.q_grasp)
