@@ -97,3 +97,29 @@ def test_unpinned_directions_of_a_flagged_calibration_are_left_at_zero():
     B = se3.inverse(M) @ se3.inverse(_pinned_part(res, M).T_bias) @ M
     np.testing.assert_allclose(se3.log(B)[:3], se3.log(B_true)[:3], atol=2e-5)
     np.testing.assert_allclose(B[:3, 3], 0.0, atol=1e-12)
+
+
+def test_four_grasp_trials_calibrate_the_base_translation_three_do_not():
+    import estimator
+
+    cell = DualArmCell()
+    M = cell.T_world_base["b"]
+    B_true = se3.exp(np.r_[np.radians([0.2, 0.1, -0.4]), 0.0015, -0.0012, 0.0007])
+    T_bias = M @ se3.inverse(B_true) @ se3.inverse(M)
+    rng = np.random.default_rng(22)
+    trials = []
+    for _ in range(6):
+        R = Rotation.random(random_state=rng).as_matrix()
+        sim = simulate_handover_readings(
+            QUAD, rng, cell.T_world_base, T_world_object_placed=se3.make_pose(R, [0.4, 0, 0.3]),
+            config=KinematicConfig(noise_translation=2e-6, noise_rotation=2e-6),
+            reading_sigma_translation=2e-6, reading_sigma_rotation=2e-6, bias=("b", T_bias))
+        trials.append(list(sim.measured))
+    kw = {"reading_sigma_translation": 1e-5, "reading_sigma_rotation": 1e-5}
+    four = estimator.calibrate_handover_bias(trials, sim.T_world_base, arm="b", **kw)
+    assert four.observable
+    err = se3.log(se3.inverse(T_bias) @ four.T_bias)
+    assert np.linalg.norm(err[3:]) < 2e-5 and np.linalg.norm(err[:3]) < 2e-5
+    three = estimator.calibrate_handover_bias([t[:3] for t in trials], sim.T_world_base,
+                                              arm="b", on_unobservable="flag", **kw)
+    assert any("translation" in u for u in three.unobservable)

@@ -1,0 +1,103 @@
+"""Four-grasp calibration sequences (a-b-a-b): the plan, the episode, what they pin."""
+
+import math
+
+import numpy as np
+import pytest
+
+from estimator import se3
+from planning.dual_arm import DualArmCell
+from planning.errors import ConfigError
+from planning.parts import resolve_part
+from planning.plan import HandoverConfig
+from sim.mujoco.calibration_loop import _planned_trial, bias_information
+from sim.mujoco.episode_setup import plan_episode, unreachable_steps
+
+CELL = DualArmCell()
+PART = resolve_part("l_bar")
+
+
+def _plan(seed, **config):
+    return plan_episode(PART.mesh, CELL, np.random.default_rng(seed),
+                        T_table_object=PART.T_table_object, **config)
+
+
+@pytest.fixture(scope="module")
+def four():
+    return _plan(0, n_grasps=4)
+
+
+def test_a_four_grasp_plan_is_a_b_a_b_with_a_fourth_jaw_axis_arm_a_measured(four):
+    plan, T = four
+    assert [s.arm for s in plan.steps] == ["a", "b", "a", "b"]
+    s1, s2, s3, s4 = plan.steps
+    assert s4.holder == "a" and s4.group_index in (s1.group_index, s3.group_index)
+    assert s4.group_index != s2.group_index
+    # Every configuration within the limits and every jaw where the plan puts it relative to
+    # the holding hand (grasp 4 included).
+    assert unreachable_steps(plan, T, CELL, 1e-6) == ""
+    labels = [m.label for m in plan.motions]
+    assert labels[-3:] == ["b: approach 4", "b: grasp 4", "a: release 4"]
+    # The fourth jaw axis is parallel (in the object frame) to the one of its group's grasp.
+    same = s1 if s4.group_index == s1.group_index else s3
+    cos = s4.grasp.T_object_grasp[:3, 1] @ same.grasp.T_object_grasp[:3, 1]
+    assert abs(cos) > 1 - 1e-6
+
+
+def test_the_fourth_jaw_axis_follows_the_requested_world_direction():
+    plan, _ = _plan(0, n_grasps=4, fourth_jaw_axis=(0.0, 1.0, 0.0))
+    s4 = plan.steps[3]
+    n_world = (s4.T_world_object @ s4.grasp.T_object_grasp)[:3, 1]
+    assert abs(n_world[1]) > 0.99
+
+
+def test_three_grasp_default_is_unchanged_by_the_option():
+    a, _ = _plan(1)
+    b, _ = _plan(1, n_grasps=3)
+    assert len(a.steps) == 3 and a.expansions == b.expansions
+    for x, y in zip(a.steps, b.steps, strict=True):
+        np.testing.assert_array_equal(x.q_grasp, y.q_grasp)
+
+
+@pytest.mark.parametrize("config, match", [
+    ({"n_grasps": 5}, "n_grasps must be 3 or 4, got 5"),
+    ({"n_grasps": 2}, "got 2"),
+    ({"n_grasps": True}, "got True"),
+    ({"n_grasps": 4.0}, "got 4.0"),
+    ({"fourth_jaw_axis": (0, 0, 1)}, "needs n_grasps=4"),
+    ({"n_grasps": 4, "fourth_jaw_axis": (0, 0, 0)}, "non-zero finite 3-vector"),
+    ({"n_grasps": 4, "fourth_jaw_axis": (0, 1)}, r"got \(0, 1\)"),
+])
+def test_bad_grasp_count_or_axis_is_a_named_error_with_the_value(config, match):
+    with pytest.raises(ConfigError, match=match):
+        HandoverConfig(**config)
+
+
+def test_commanded_four_grasp_plans_along_the_world_axes_pin_all_six(four):
+    plans = [four[0]] + [_plan(0, n_grasps=4, fourth_jaw_axis=axis)[0]
+                         for axis in ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0))]
+    trials = [_planned_trial(p, CELL, 2e-5, 1e-4) for p in plans]
+    info = bias_information(trials, CELL, "b", (2e-5, 1e-4))
+    std = np.sqrt(np.diag(np.linalg.inv(info)))
+    assert np.all(std[3:] < 2e-4), std
+    assert np.all(std[:3] < math.radians(0.02)), std
+    # Their first three grasps alone (three-grasp trials) leave the translation free.
+    info3 = bias_information([t[:3] for t in trials], CELL, "b", (2e-5, 1e-4))
+    assert np.sqrt(np.diag(np.linalg.inv(info3)))[3:].min() > 1.0
+
+
+def test_a_four_grasp_mujoco_episode_gives_four_readings(four):
+    from sim.mujoco.episode import Outcome, run_episode
+    from sim.mujoco.handover_estimates import measured_grasps
+
+    r = run_episode("l_bar", 0, plan=four, sigma_translation=2e-5, sigma_rotation=1e-4)
+    assert r.outcome is Outcome.SUCCESS, r.message
+    assert [g.arm for g in r.grasps] == ["a", "b", "a", "b"] and r.grasps[3].holder == "a"
+    assert len(r.observations) == 4
+    raw = measured_grasps(r.grasps, r.plan, CELL, sigma_translation=2e-5, sigma_rotation=1e-4)
+    assert len(raw) == 4 and all(g.T_base_holder is not None for g in raw[1:])
+    # The paper's closed form takes three grasps only; the others use all four.
+    assert "paper" not in r.estimates and {"exact", "gtsam", "handover_graph"} <= set(r.estimates)
+    for name in ("exact", "handover_graph"):
+        p, a = se3.relative_error(r.T_ref_object_true, r.estimates[name].T_ref_object)
+        assert p < 1e-4 and math.degrees(a) < 0.05, (name, p, a)
