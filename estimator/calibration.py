@@ -478,7 +478,14 @@ def assess_bias(
             u = V[:, i] / np.linalg.norm(V[:, i])
             cov += 1e4 * np.outer(u, u)
     else:
-        cov = cov_pinned = marginal()
+        try:
+            cov = cov_pinned = marginal()
+        except RuntimeError:
+            # GTSAM's Cholesky refuses a well-determined but badly scaled system (measured:
+            # ten four-grasp episodes with readings at 1 um / 1 urad and the 100 m gauge prior,
+            # "indeterminate" near an object pose): the same covariance from the SVD above.
+            V = Vt.T / scale[:, None]
+            cov = cov_pinned = (V / s**2) @ V.T
     cov_spatial = Ad_B @ cov_pinned @ Ad_B.T
     for block, limit, kind, unit, k in (
         (cov_spatial[:3, :3], max_std_rotation, "rotation", "deg", math.degrees(1.0)),

@@ -176,3 +176,20 @@ def test_consistent_data_pass_the_global_test(rng):
     res = calibrate_arm_bias(_trials(QUAD, 10, rng, vary=True))
     assert res.consistent and res.total_dof == 54
     assert res.total_chi2 == pytest.approx(2.0 * res.cost)
+
+
+def test_bias_covariance_falls_back_to_the_svd_when_gtsam_refuses_the_marginal():
+    from estimator.calibration import assess_bias
+
+    rng = np.random.default_rng(5)
+    J_o, J_b = rng.normal(size=(60, 12)), rng.normal(size=(60, 6)) * [1, 1, 1, 1e3, 1e3, 1e3]
+    schur = J_b.T @ J_b - J_b.T @ J_o @ np.linalg.solve(J_o.T @ J_o, J_o.T @ J_b)
+
+    def refuse():
+        raise RuntimeError("Indeterminate linear system detected")
+
+    kw = dict(rtol=1e-6, max_std_rotation=None, max_std_translation=None,
+              on_unobservable="raise", T_ref_objects=np.eye(4)[None], residuals=(),
+              iterations=1, total_chi2=0.0, total_dof=1)
+    res = assess_bias(J_o, J_b, np.eye(4), "b", refuse, **kw)
+    np.testing.assert_allclose(res.covariance, np.linalg.inv(schur), rtol=1e-8)

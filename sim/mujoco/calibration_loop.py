@@ -322,7 +322,7 @@ def calibrate_arm_base(results: Sequence[EpisodeResult], arm: str = "b", *,
                 trials, cell.T_world_base, arm=arm, reading_sigma_translation=s_t,
                 reading_sigma_rotation=s_r, initial=start, on_unobservable="flag",
                 max_iterations=300)
-        except estimator.ConvergenceError as exc:
+        except (estimator.ConvergenceError, estimator.IllConditionedError) as exc:
             failure = exc
             continue
         start = result.T_bias
