@@ -3,7 +3,7 @@
 Grasp 1 (arm ``"a"``) picks the object from the table, grasp 2 (arm ``"b"``) takes it from
 ``"a"`` at a handover pose, grasp 3 (``"a"`` again) takes it back at a handover pose. With
 ``n_grasps=4`` (calibration sequences, a-b-a-b) arm ``"b"`` then takes it once more, at grasp
-3's pose, with a grasp of one of arm ``"a"``'s groups (:meth:`_Search._handover_4`). The search
+3's pose or another, with a grasp of grasp 1's group (:meth:`_Search._handover_4`). The search
 is depth first over triplets (and the orders of their groups), grasps within each group,
 candidate handover object poses and IK branches, and returns the first plan whose every
 configuration and every joint-space motion between them is collision free. Single-arm results
@@ -482,14 +482,14 @@ class _Search:
     def _handover_4(self, grasps, steps, h3, motions):
         """Grasp 4 (``HandoverConfig.n_grasps=4``): arm b takes the object back from arm a.
 
-        With a grasp of one of the groups arm a used (grasp 1's, then grasp 3's): a fourth jaw
-        axis parallel to one that arm a measured makes the jaw-axis offsets redundant, and the
-        redundant equation compares an offset read by arm a with one read by arm b, so it sees
-        arm b's base translation along that axis (in the world, at grasp 4). A grasp of arm b's
-        own group would compare arm b with itself: no translation information
-        (tests/test_calibration_loop.py). At grasp 3's pose first (arm a holds still); with
-        ``fourth_jaw_axis`` the (pose, grasp) pairs whose jaw axis is most parallel to it come
-        first, and arm a carries the object to a pose other than grasp 3's.
+        With a grasp of grasp 1's group: a fourth jaw axis parallel to one that arm a measured
+        makes the jaw-axis offsets redundant, and the redundant equation compares an offset
+        read by arm a with one read by arm b, so it sees arm b's base translation along that
+        axis (in the world, at grasp 4). A grasp of arm b's own group would compare arm b with
+        itself; one of grasp 3's group closes on the faces arm a holds (measured: arm a lost
+        the object in 4 of 4 such MuJoCo episodes). At grasp 3's pose first (arm a holds
+        still); with ``fourth_jaw_axis`` the (pose, grasp) pairs whose jaw axis is most
+        parallel to it come first, and arm a carries the object to a pose other than grasp 3's.
         """
         A, B = self.arm_a, self.arm_b
         step3 = steps[2]
@@ -500,10 +500,7 @@ class _Search:
         if self.cfg.fourth_jaw_axis is None:
             poses = [h3]
         for h4 in poses:
-            for group in (0, 2):
-                cands = [g for g in self.order_grasps(B, grasps[group], self.poses[h4], g3)
-                         if g is not g3]
-                pairs += [(h4, group, g) for g in cands]
+            pairs += [(h4, 0, g) for g in self.order_grasps(B, grasps[0], self.poses[h4], g3)]
         if self.cfg.fourth_jaw_axis is not None:
             d = np.asarray(self.cfg.fourth_jaw_axis, dtype=float)
             d = d / np.linalg.norm(d)

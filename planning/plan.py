@@ -59,8 +59,9 @@ class HandoverConfig:
         robust_window: The search orders candidates by success probability within windows of
             this many (in the heuristic order), so only reached candidates are checked.
         n_grasps: Grasps in the plan: 3 (the paper's sequence a-b-a) or 4 (a-b-a-b: after
-            grasp 3, arm ``b`` takes the object back from arm ``a`` at the same object pose,
-            with a grasp of one of the groups arm ``a`` used; the fourth jaw axis makes the
+            grasp 3, arm ``b`` takes the object back from arm ``a`` (at grasp 3's object pose
+            unless ``fourth_jaw_axis`` asks for another), with a grasp of grasp 1's group;
+            the fourth jaw axis makes the
             three jaw-axis offsets redundant, so a base translation of arm ``b`` becomes
             observable, docs/planner.md).
         fourth_jaw_axis: ``(3,)`` world direction (either sign) that the fourth grasp's jaw
