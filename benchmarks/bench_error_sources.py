@@ -72,7 +72,7 @@ def _bias_study(seeds, args) -> None:
     cell = DualArmCell()
     em = ErrorModel(base_bias={"b": BASE_BIAS})
     t = time.perf_counter()
-    # The default candidates: four-grasp plans (a-b-a-b) at 2 handover centres x 2 planning
+    # The default candidates: four-grasp plans (a-b-a-b) at the handover centre x 3 planning
     # seeds x 3 directions of the fourth jaw axis. Three-grasp plans never pin the translation.
     candidates = candidate_plans("l_bar")
     cal_runs = calibration_episodes("l_bar", args.calibration_episodes, errors=em,

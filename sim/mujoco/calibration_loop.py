@@ -67,11 +67,14 @@ _ROUGH = (1e-4, 1e-3)
 #: +-8 cm sideways and in height, +-6 cm in depth.
 _OFFSETS = ((0, 0, 0), (0, 0.08, 0), (0, -0.08, 0), (0, 0, 0.08), (0, 0, -0.06),
             (0.06, 0, 0), (-0.06, 0, 0), (0, 0.06, 0.06))
-#: Handover-centre offsets of the four-grasp candidates: the cell's centre and 8 cm toward arm
-#: b. Measured (l_bar, planning seeds 0 and 1): a fourth jaw axis along the world y (the line
-#: between the bases) is planned at both; at 8 cm toward arm a and 8 cm up the search runs out
-#: of budget, and a search that fails costs minutes.
-_OFFSETS_FOUR = ((0, 0, 0), (0, -0.08, 0))
+#: Handover-centre offsets of the four-grasp candidates: the cell's centre only. Measured
+#: (l_bar, planning seeds 0 and 1, fourth jaw axis along the world y, the line between the
+#: bases, which needs arm a to carry the object after grasp 3): at the centre 4 of 4 MuJoCo
+#: episodes succeeded; 8 cm toward arm b the object slid ~4 mm in hand a during that carry
+#: (3 of 3 SLIPPED); 8 cm toward arm a and 8 cm up the search ran out of budget (minutes each).
+_OFFSETS_FOUR = ((0, 0, 0),)
+#: Planning seeds of the four-grasp candidates (more seeds, more grasp geometries at one centre).
+_SEEDS_FOUR = (0, 1, 2)
 
 #: Fourth jaw axes (world) of the candidate four-grasp plans: each pins the translation of arm
 #: b's base along itself.
@@ -107,7 +110,7 @@ def true_bias(errors: ErrorModel, cell: DualArmCell, arm: str) -> np.ndarray:
 
 
 def candidate_plans(obj: str | trimesh.Trimesh, *, cell: DualArmCell | None = None,
-                    seeds: Sequence[int] = (0, 1), offsets: Sequence | None = None,
+                    seeds: Sequence[int] | None = None, offsets: Sequence | None = None,
                     samples: int = 600, clearance: float = 2e-3, n_grasps: int = 4,
                     jaw_axes: Sequence[Sequence[float]] | None = _AXES
                     ) -> list[CalibrationPlan]:
@@ -121,13 +124,16 @@ def candidate_plans(obj: str | trimesh.Trimesh, *, cell: DualArmCell | None = No
     the planner's own order, which for the default cell never points the fourth jaw axis along
     the line between the bases, leaving that translation unobservable). ``offsets``: the
     handover-centre offsets, world, m; default ``_OFFSETS`` for three grasps and
-    ``_OFFSETS_FOUR`` for four.
+    ``_OFFSETS_FOUR`` for four; ``seeds``: the planning seeds, default ``(0, 1)`` and
+    ``_SEEDS_FOUR``.
     """
     part = resolve_part(obj)
     cell = cell or DualArmCell()
     axes = [None] if n_grasps == 3 or jaw_axes is None else list(jaw_axes)
     if offsets is None:
         offsets = _OFFSETS if n_grasps == 3 else _OFFSETS_FOUR
+    if seeds is None:
+        seeds = (0, 1) if n_grasps == 3 else _SEEDS_FOUR
     out = []
     for off in offsets:
         center = np.asarray(cell.handover_center, dtype=float) + np.asarray(off, dtype=float)
