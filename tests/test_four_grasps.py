@@ -30,17 +30,16 @@ def four():
 def test_a_four_grasp_plan_is_a_b_a_b_with_a_fourth_jaw_axis_arm_a_measured(four):
     plan, T = four
     assert [s.arm for s in plan.steps] == ["a", "b", "a", "b"]
-    s1, s2, s3, s4 = plan.steps
-    assert s4.holder == "a" and s4.group_index in (s1.group_index, s3.group_index)
-    assert s4.group_index != s2.group_index
+    s1, s2, _, s4 = plan.steps
+    # Grasp 1's group: parallel to a jaw axis arm a measured, on faces arm a does not hold.
+    assert s4.holder == "a" and s4.group_index == s1.group_index != s2.group_index
     # Every configuration within the limits and every jaw where the plan puts it relative to
     # the holding hand (grasp 4 included).
     assert unreachable_steps(plan, T, CELL, 1e-6) == ""
     labels = [m.label for m in plan.motions]
     assert labels[-3:] == ["b: approach 4", "b: grasp 4", "a: release 4"]
     # The fourth jaw axis is parallel (in the object frame) to the one of its group's grasp.
-    same = s1 if s4.group_index == s1.group_index else s3
-    cos = s4.grasp.T_object_grasp[:3, 1] @ same.grasp.T_object_grasp[:3, 1]
+    cos = s4.grasp.T_object_grasp[:3, 1] @ s1.grasp.T_object_grasp[:3, 1]
     assert abs(cos) > 1 - 1e-6
 
 

@@ -178,13 +178,15 @@ def bias_information(trials: Sequence[Sequence[MeasuredGrasp]], cell: DualArmCel
 def choose_calibration_plans(candidates: Sequence[CalibrationPlan], n: int, *,
                              cell: DualArmCell | None = None, arm: str = "b",
                              reading_sigmas: tuple[float, float] = (2e-5, 1e-4),
-                             sigma_translation: float = 2e-5, sigma_rotation: float = 1e-4
+                             sigma_translation: float = 2e-5, sigma_rotation: float = 1e-4,
+                             given: Sequence[CalibrationPlan] = ()
                              ) -> tuple[list[CalibrationPlan], np.ndarray]:
     """Greedy D-optimal choice of ``n`` plans; returns them and the predicted bias covariance.
 
     Each round adds the candidate that maximises ``log det`` of the bias information of the
     chosen set (``log det`` does not depend on the units of rotation and translation); a
-    candidate may be chosen more than once.
+    candidate may be chosen more than once. ``given``: plans already run, whose information
+    counts but which are not returned.
     """
     if not candidates:
         raise SimConfigError("no candidate calibration plan")
@@ -193,13 +195,15 @@ def choose_calibration_plans(candidates: Sequence[CalibrationPlan], n: int, *,
     cell = cell or DualArmCell()
     trials = [_planned_trial(c.plan, cell, sigma_translation, sigma_rotation)
               for c in candidates]
+    done = [_planned_trial(c.plan, cell, sigma_translation, sigma_rotation) for c in given]
     chosen: list[int] = []
     info = np.zeros((6, 6))
     for _ in range(n):
         best, best_score, best_info = -1, -math.inf, info
         # A plan may be chosen again: a repeat (new placement, new noise) adds information.
         for i in range(len(candidates)):
-            I_i = bias_information([trials[j] for j in [*chosen, i]], cell, arm, reading_sigmas)
+            I_i = bias_information([*done, *(trials[j] for j in [*chosen, i])], cell, arm,
+                                   reading_sigmas)
             score = float(np.linalg.slogdet(I_i)[1])
             if score > best_score:
                 best, best_score, best_info = i, score, I_i
@@ -225,8 +229,15 @@ def calibration_episodes(obj: str | trimesh.Trimesh, n: int, *, errors: ErrorMod
         candidates: Candidate plans; default :func:`candidate_plans` of ``obj``.
         **config: Fields of :class:`sim.mujoco.episode_types.EpisodeConfig`.
 
+    The choice is sequential: each episode is the candidate that adds most information
+    (D-optimal, :func:`choose_calibration_plans`) to the episodes that succeeded so far; a
+    candidate whose episode failed is not chosen again (measured: some plans fail on most
+    placements, e.g. an object sliding in hand a while it carries it before grasp 4, and a
+    fixed choice then lost most of its episodes).
+
     Returns:
-        The episodes' results in the chosen order (failed ones included, with their outcome).
+        The ``n`` episodes' results in the order run (failed ones included, with their
+        outcome); fewer if every candidate failed.
     """
     cell = cell or DualArmCell()
     errors = errors or ErrorModel()
@@ -235,12 +246,24 @@ def calibration_episodes(obj: str | trimesh.Trimesh, n: int, *, errors: ErrorMod
         candidates = candidate_plans(obj, cell=cell, samples=cfg.planner_samples,
                                      clearance=cfg.planning_clearance)
     sig = _planned_sigmas(errors, cell, candidates, cfg)
-    chosen, _ = choose_calibration_plans(candidates, n, cell=cell, arm=arm, reading_sigmas=sig,
-                                         sigma_translation=cfg.sigma_translation,
-                                         sigma_rotation=cfg.sigma_rotation)
-    return [run_episode(obj, seed + i, cell=cell, plan=(c.plan, c.T_world_object_assumed),
+    if not (isinstance(n, int) and n >= 1):
+        raise SimConfigError(f"n must be a positive integer, got {n!r}")
+    remaining, succeeded, results = list(candidates), [], []
+    for i in range(n):
+        if not remaining:
+            break
+        (c,), _ = choose_calibration_plans(remaining, 1, cell=cell, arm=arm,
+                                           reading_sigmas=sig,
+                                           sigma_translation=cfg.sigma_translation,
+                                           sigma_rotation=cfg.sigma_rotation, given=succeeded)
+        r = run_episode(obj, seed + i, cell=cell, plan=(c.plan, c.T_world_object_assumed),
                         errors=errors, **config)
-            for i, c in enumerate(chosen)]
+        results.append(r)
+        if r.outcome is Outcome.SUCCESS:
+            succeeded.append(c)
+        else:
+            remaining = [x for x in remaining if x is not c]
+    return results
 
 
 def _planned_sigmas(errors: ErrorModel, cell: DualArmCell,
