@@ -43,11 +43,21 @@ def test_a_four_grasp_plan_is_a_b_a_b_with_a_fourth_jaw_axis_arm_a_measured(four
     assert abs(cos) > 1 - 1e-6
 
 
-def test_the_fourth_jaw_axis_follows_the_requested_world_direction():
-    plan, _ = _plan(0, n_grasps=4, fourth_jaw_axis=(0.0, 1.0, 0.0))
-    s4 = plan.steps[3]
-    n_world = (s4.T_world_object @ s4.grasp.T_object_grasp)[:3, 1]
-    assert abs(n_world[1]) > 0.99
+def test_the_fourth_jaw_axis_follows_the_requested_world_direction(along_axes):
+    for axis, (plan, _) in enumerate(along_axes):
+        s4 = plan.steps[3]
+        n_world = (s4.T_world_object @ s4.grasp.T_object_grasp)[:3, 1]
+        assert abs(n_world[axis]) > 0.99, (axis, n_world)
+
+
+def test_the_next_calibration_plan_is_the_one_that_adds_the_missing_direction(along_axes):
+    from sim.mujoco.calibration_loop import CalibrationPlan, choose_calibration_plans
+
+    cands = [CalibrationPlan(p, T, np.asarray(CELL.handover_center), 0) for p, T in along_axes]
+    for missing in range(3):
+        given = [c for k, c in enumerate(cands) if k != missing]
+        (chosen,), _ = choose_calibration_plans(cands, 1, given=given)
+        assert chosen is cands[missing]
 
 
 def test_three_grasp_default_is_unchanged_by_the_option():
@@ -72,9 +82,15 @@ def test_bad_grasp_count_or_axis_is_a_named_error_with_the_value(config, match):
         HandoverConfig(**config)
 
 
-def test_commanded_four_grasp_plans_along_the_world_axes_pin_all_six(four):
-    plans = [four[0]] + [_plan(0, n_grasps=4, fourth_jaw_axis=axis)[0]
-                         for axis in ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0))]
+@pytest.fixture(scope="module")
+def along_axes(four):
+    """Four-grasp plans of seed 0 whose fourth jaw axes point along world x, y and z."""
+    return [_plan(0, n_grasps=4, fourth_jaw_axis=axis)
+            for axis in ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))]
+
+
+def test_commanded_four_grasp_plans_along_the_world_axes_pin_all_six(along_axes):
+    plans = [p for p, _ in along_axes]
     trials = [_planned_trial(p, CELL, 2e-5, 1e-4) for p in plans]
     info = bias_information(trials, CELL, "b", (2e-5, 1e-4))
     std = np.sqrt(np.diag(np.linalg.inv(info)))
