@@ -3,7 +3,7 @@
 Grasp 1 (arm ``"a"``) picks the object from the table, grasp 2 (arm ``"b"``) takes it from
 ``"a"`` at a handover pose, grasp 3 (``"a"`` again) takes it back at a handover pose. With
 ``n_grasps=4`` (calibration sequences, a-b-a-b) arm ``"b"`` then takes it once more, at grasp
-3's pose or another, with a grasp of grasp 1's group (:meth:`_Search._handover_4`). The search
+3's pose or another, with a grasp of grasp 1's group (``_Search._handover_4``). The search
 is depth first over triplets (and the orders of their groups), grasps within each group,
 candidate handover object poses and IK branches, and returns the first plan whose every
 configuration and every joint-space motion between them is collision free. Single-arm results
