@@ -1,7 +1,9 @@
 """Handover regrasp search (paper, Fig. 3): three grasps of a triplet on two arms.
 
 Grasp 1 (arm ``"a"``) picks the object from the table, grasp 2 (arm ``"b"``) takes it from
-``"a"`` at a handover pose, grasp 3 (``"a"`` again) takes it back at a handover pose. The search
+``"a"`` at a handover pose, grasp 3 (``"a"`` again) takes it back at a handover pose. With
+``n_grasps=4`` (calibration sequences, a-b-a-b) arm ``"b"`` then takes it once more, at grasp
+3's pose or another, with a grasp of grasp 1's group (``_Search._handover_4``). The search
 is depth first over triplets (and the orders of their groups), grasps within each group,
 candidate handover object poses and IK branches, and returns the first plan whose every
 configuration and every joint-space motion between them is collision free. Single-arm results
@@ -517,9 +519,88 @@ class _Search:
                             continue
                         step3 = GraspStep(A, g3, 2, T3, w3, q_app, q_g3, q_g3, B, q_hold, q_rel)
                         prefix = [carry] if h3 != h2 else []
-                        return [step1, step2, step3], [*motions, *prefix, *m3]
+                        steps, done = [step1, step2, step3], [*motions, *prefix, *m3]
+                        if self.cfg.n_grasps == 3:
+                            return steps, done
+                        found = self._handover_4(grasps, steps, h3, done)
+                        if found is not None:
+                            return found
                     if carry_ok is False:
                         break
+        return None
+
+
+    def _handover_4(self, grasps, steps, h3, motions):
+        """Grasp 4 (``HandoverConfig.n_grasps=4``): arm b takes the object back from arm a.
+
+        With a grasp of grasp 1's group: a fourth jaw axis parallel to one that arm a measured
+        makes the jaw-axis offsets redundant, and the redundant equation compares an offset
+        read by arm a with one read by arm b, so it sees arm b's base translation along that
+        axis (in the world, at grasp 4). A grasp of arm b's own group would compare arm b with
+        itself; one of grasp 3's group closes on the faces arm a holds (measured: arm a lost
+        the object in 4 of 4 such MuJoCo episodes). At grasp 3's pose first (arm a holds
+        still); with ``fourth_jaw_axis`` the (pose, grasp) pairs whose jaw axis is most
+        parallel to it come first, and arm a carries the object to a pose other than grasp 3's.
+        """
+        A, B = self.arm_a, self.arm_b
+        step3 = steps[2]
+        g3, q_rel3 = step3.grasp, step3.q_holder_retreat
+        chain = [s.grasp for s in steps]
+        pairs = []
+        poses = self.order_poses(A, g3, first=h3)
+        if self.cfg.fourth_jaw_axis is None:
+            poses = [h3]
+        for h4 in poses:
+            pairs += [(h4, 0, g) for g in self.order_grasps(B, grasps[0], self.poses[h4], g3)]
+        if self.cfg.fourth_jaw_axis is not None:
+            d = np.asarray(self.cfg.fourth_jaw_axis, dtype=float)
+            d = d / np.linalg.norm(d)
+            align = [abs(float((self.poses[h][:3, :3] @ g.T_object_grasp[:3, 1]) @ d))
+                     for h, _, g in pairs]
+            # Rounded, so that equally aligned pairs keep the heuristic order (h3 first).
+            pairs = [pairs[i] for i in np.argsort(-np.round(align, 3), kind="stable")]
+        w3_open = self.width_open(g3)
+        for h4, group, g4 in pairs:
+            if self.checker is not None and self.chain_probability([*chain, g4]) < self.p_min:
+                continue
+            T4 = self.poses[h4]
+            if h4 == h3:
+                holds = [_Node(step3.q_grasp, step3.q_approach)]
+            else:
+                holds = self.nodes(A, g3, "handover")[h4]
+            w4 = self.width_open(g4)
+            for hold in holds:
+                self._tick()
+                q_hold = closest_equivalent(hold.q_grasp, step3.q_grasp, self.cell.params)
+                q_rel = closest_equivalent(hold.q_back, q_hold, self.cell.params)
+                held = ArmState(q_hold, g3.width)
+                prefix = []
+                if h4 != h3:
+                    carry = Motion("a: carry to handover 4", A, step3.q_grasp, q_hold, g3.width,
+                                   g3, B, q_rel3, steps[1].width_open, None,
+                                   step3.T_world_object)
+                    prefix = [carry]
+                for n4 in self.nodes(B, g4, "handover")[h4]:
+                    self._tick()
+                    q_app = closest_equivalent(n4.q_back, q_rel3, self.cell.params)
+                    q_g4 = closest_equivalent(n4.q_grasp, q_app, self.cell.params)
+                    if not (self.state_ok({A: held, B: ArmState(q_g4, w4)})
+                            and self.state_ok({A: held, B: ArmState(q_app, w4)})):
+                        continue
+                    m4 = [
+                        *prefix,
+                        Motion("b: approach 4", B, q_rel3, q_app, w4, None, A, q_hold,
+                               g3.width, g3, T4),
+                        Motion("b: grasp 4", B, q_app, q_g4, w4, None, A, q_hold, g3.width,
+                               g3, T4),
+                        Motion("a: release 4", A, q_hold, q_rel, w3_open, None, B, q_g4,
+                               g4.width, g4, T4),
+                    ]
+                    if not self.motions_ok(m4):
+                        continue
+                    step4 = GraspStep(B, g4, group, T4, w4, q_app, q_g4, q_g4, A, q_hold, q_rel)
+                    return [*steps, step4], [*motions, *m4]
+        self.fails["fourth"] += 1
         return None
 
 
@@ -552,7 +633,7 @@ def plan_handover(
     rng: np.random.Generator,
     **config: object,
 ) -> RegraspPlan:
-    """Search the first feasible three-grasp handover plan over ranked triplets.
+    """Search the first feasible three-grasp (or four-grasp) handover plan over ranked triplets.
 
     Args:
         triplets: Ranked triplets (best first), e.g. from ``planning.rank_triplets``.
@@ -615,8 +696,9 @@ def plan_handover(
         _log.info("handover plan found after %d expansions, %.3f s", plan.expansions,
                   plan.planning_time)
         return plan
-    counts = {k: search.fails.get(k, 0) for k in ("ik", "collision", "arms", "motion",
-                                                   "subtree")}
+    stages = ("ik", "collision", "arms", "motion", "subtree") + (
+        ("fourth",) if cfg.n_grasps == 4 else ())
+    counts = {k: search.fails.get(k, 0) for k in stages}
     detail = ", ".join(f"{k}={v}" for k, v in counts.items())
     why = f"search budget of {cfg.max_expansions} expansions exhausted" if exhausted else (
         f"all {len(triplets)} triplets tried")
@@ -641,7 +723,7 @@ def _search_triplets(search: _Search, triplets: Sequence[Triplet], shuffles, cfg
                 probs = None
                 if search.checker is not None:
                     chain = [s.grasp for s in steps]
-                    probs = tuple(search.robust(chain[: k + 1])[1] for k in range(3))
+                    probs = tuple(search.robust(chain[: k + 1])[1] for k in range(len(chain)))
                 steps = [_with_group(s, order[s.group_index]) for s in steps]
                 return RegraspPlan(tuple(steps), tuple(motions), triplet, tuple(order), T_table,
                                    {k: v.copy() for k, v in cell.q_home.items()},
