@@ -192,11 +192,11 @@ class _Runner:
             self.step()
         self.check_holding()
 
-    def move(self, arm: str, q_to: np.ndarray) -> None:
+    def move(self, arm: str, q_to: np.ndarray, speed: float | None = None) -> None:
         q0 = self.servo[arm].q_target.copy()
         q1 = np.asarray(q_to, dtype=float)
-        duration = max(self.cfg.min_motion_time,
-                       1.875 * float(np.max(np.abs(q1 - q0))) / self.cfg.joint_speed)
+        speed = self.cfg.joint_speed if speed is None else speed
+        duration = max(self.cfg.min_motion_time, 1.875 * float(np.max(np.abs(q1 - q0))) / speed)
         n = math.ceil(duration / self.dt)
         for i in range(1, n + 1):
             s = i / n
@@ -438,7 +438,7 @@ def _execute(r: _Runner, plan: RegraspPlan, cfg: EpisodeConfig,
     r.holder = b
     r.move(a, s2.q_holder_retreat)
     if "b: carry to handover 3" in motions:
-        r.move(b, s3.q_holder)
+        r.move(b, s3.q_holder, speed=cfg.carry_speed)
     r.move(a, s3.q_approach)
     r.move(a, s3.q_grasp)
     records.append(_grasp(r, a, s3, cfg, admittance=cfg.admittance, holder=b))

@@ -71,6 +71,10 @@ class EpisodeConfig:
         grip_force: Finger force limit while closed, N.
         finger_speed: Finger speed, m/s per finger.
         joint_speed: Peak joint speed of the planned motions, rad/s.
+        carry_speed: Peak joint speed while arm b carries the object to the pose of grasp 3,
+            rad/s. Slower than ``joint_speed``: hand b's pads hold a part they have just
+            conformed to, and with pad friction 0.5 the user's 40 x 30 x 20 mm box slid
+            3.3-3.4 mm in them at 1.5 rad/s (docs/objects.md).
         min_motion_time: Shortest duration of a motion, s.
         settle_time: Wait after each motion and gripper action, s.
         close_timeout: Longest a closing may take before the outcome is decided, s.
@@ -133,6 +137,7 @@ class EpisodeConfig:
     grip_force: float = 40.0
     finger_speed: float = 0.05
     joint_speed: float = 1.5
+    carry_speed: float = 0.5
     min_motion_time: float = 0.3
     settle_time: float = 0.2
     close_timeout: float = 3.0
@@ -177,7 +182,8 @@ class EpisodeConfig:
             if v is not None and not (math.isfinite(v) and v >= 0):
                 raise SimConfigError(f"EpisodeConfig.{name} must be None or finite and >= 0, "
                                      f"got {v!r}")
-        for name in ("stiffness", "mass", "inertia", "grip_force", "joint_speed", "finger_speed",
+        for name in ("stiffness", "mass", "inertia", "grip_force", "joint_speed", "carry_speed",
+                     "finger_speed",
                      "close_timeout", "sigma_translation", "sigma_rotation", "ik_tolerance",
                      "planner_samples", "plan_belief_samples"):
             if not getattr(self, name) > 0:
