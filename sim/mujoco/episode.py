@@ -508,28 +508,18 @@ def _observations(records: list[GraspRecord], plan: RegraspPlan, cfg: EpisodeCon
     ]
     T_true = se3.inverse(records[1].T_world_holder_true) @ records[1].T_world_object_true
     slip = np.zeros(2)
-    if len(records) >= 3:
-        J2_t3 = records[2].T_world_holder
-        T_ref_world_3 = obs[1].T_ref_grasp @ se3.inverse(J2_t3)
+    # Grasp k >= 3 is chained through the hand that holds the object from t(k-1) to t(k): the
+    # previous grasp's; the slip is the largest motion of the object in such a hand.
+    for k in range(2, len(records)):
+        T_ref_world_k = obs[k - 1].T_ref_grasp @ se3.inverse(records[k].T_world_holder)
         obs.append(GraspObservation(
-            T_object_grasp=steps[2].grasp.T_object_grasp,
-            T_ref_grasp=T_ref_world_3 @ records[2].T_world_grasp,
-            T_ref_grasp_commanded=T_ref_world_3 @ records[2].T_world_grasp_commanded,
-            arm=steps[2].arm, **kw))
-        held_t2 = se3.inverse(records[1].T_world_grasp_true) @ records[1].T_world_object_true
-        held_t3 = se3.inverse(records[2].T_world_holder_true) @ records[2].T_world_object_true
-        slip = motion_of(held_t2, held_t3)
-    if len(records) >= 4:
-        # Grasp 4 is chained through hand a, which holds the object from t3 to t4.
-        J3_t4 = records[3].T_world_holder
-        T_ref_world_4 = obs[2].T_ref_grasp @ se3.inverse(J3_t4)
-        obs.append(GraspObservation(
-            T_object_grasp=steps[3].grasp.T_object_grasp,
-            T_ref_grasp=T_ref_world_4 @ records[3].T_world_grasp,
-            T_ref_grasp_commanded=T_ref_world_4 @ records[3].T_world_grasp_commanded,
-            arm=steps[3].arm, **kw))
-        held_t3a = se3.inverse(records[2].T_world_grasp_true) @ records[2].T_world_object_true
-        held_t4 = se3.inverse(records[3].T_world_holder_true) @ records[3].T_world_object_true
-        slip = np.maximum(slip, motion_of(held_t3a, held_t4))
+            T_object_grasp=steps[k].grasp.T_object_grasp,
+            T_ref_grasp=T_ref_world_k @ records[k].T_world_grasp,
+            T_ref_grasp_commanded=T_ref_world_k @ records[k].T_world_grasp_commanded,
+            arm=steps[k].arm, **kw))
+        held_before = (se3.inverse(records[k - 1].T_world_grasp_true)
+                       @ records[k - 1].T_world_object_true)
+        held_at = se3.inverse(records[k].T_world_holder_true) @ records[k].T_world_object_true
+        slip = np.maximum(slip, motion_of(held_before, held_at))
     return obs, T_true, slip
 
