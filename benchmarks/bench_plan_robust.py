@@ -8,7 +8,8 @@ and of the whole planning. Baseline, in the same run: the same search without a 
 the 6 mm approach opening per side of before issue 10 (the subtree budget and the motion-check
 order of issue 10 included) on the first ``--baseline-seeds`` seeds.
 
-Run: ``python benchmarks/bench_plan_robust.py [--seeds 100] [--first-seed 50000]``.
+Run: ``python benchmarks/bench_plan_robust.py [--seeds 100] [--first-seed 50000] [--prune]``
+(``--prune``: the belief levels with ``HandoverConfig(prune=True)``).
 """
 
 from __future__ import annotations
@@ -26,10 +27,13 @@ from planning.uncertainty import PlacementBelief
 from sim.mujoco.episode_setup import plan_episode
 
 
-def run(obj: str, seeds: range, belief: PlacementBelief | None, cell: DualArmCell) -> dict:
+def run(obj: str, seeds: range, belief: PlacementBelief | None, cell: DualArmCell, *,
+        prune: bool = False) -> dict:
     part = resolve_part(obj)
     mesh = part.mesh
     kw = ({"belief": belief, "pick_clearance": 0.0125} if belief is not None else {})
+    if prune:
+        kw["prune"] = True
     kw["T_table_object"] = part.T_table_object
     search, total, fails, probs = [], [], {"budget": 0, "no plan": 0, "uncertified": 0}, []
     for seed in seeds:
@@ -68,6 +72,8 @@ def main() -> None:
     ap.add_argument("--baseline-seeds", type=int, default=20)
     ap.add_argument("--first-seed", type=int, default=50000)
     ap.add_argument("--objects", nargs="+", default=["l_bar", "diamond_l"])
+    ap.add_argument("--prune", action="store_true",
+                    help="plan with HandoverConfig(prune=True) (the belief levels only)")
     args = ap.parse_args()
     cell = DualArmCell()
     levels = [("nominal (exact belief)", PlacementBelief(0.0, 0.0)),
@@ -80,7 +86,8 @@ def main() -> None:
         print(row(f"{obj}: baseline (nominal, 6 mm)", run(obj, base, None, cell), len(base)),
               flush=True)
         for name, belief in levels:
-            print(row(f"{obj}: {name}", run(obj, seeds, belief, cell), len(seeds)), flush=True)
+            print(row(f"{obj}: {name}", run(obj, seeds, belief, cell, prune=args.prune),
+                      len(seeds)), flush=True)
 
 
 if __name__ == "__main__":

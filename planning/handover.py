@@ -315,6 +315,8 @@ class _Search:
         it is dropped before any IK, robust check or expansion (counted under ``"arms"``
         unless ``count`` is false). The test is memoised per pair.
         """
+        if not self.cfg.prune:
+            return list(candidates)
         new = [g for g in candidates if (id(held), id(g)) not in self._clear]
         if new:
             hit = self.cell.grippers_collide(
@@ -383,7 +385,8 @@ class _Search:
             kind="stable",
         )
         firsts = [grasps[0][i] for i in top_first]
-        for g1 in self.by_probability([], firsts, lambda g: self.clear_fraction(g, grasps[1])):
+        room = (lambda g: self.clear_fraction(g, grasps[1])) if self.cfg.prune else None
+        for g1 in self.by_probability([], firsts, room):
             self.subtree_end = self.expansions + self.cfg.subtree_budget
             try:
                 found = self._first(grasps, g1)
@@ -437,6 +440,8 @@ class _Search:
                 # As in _handover_3: the carry, a long motion, is checked only once some second
                 # grasp fits at this hold; most holds have none.
                 carry_ok = None
+                if not self.cfg.prune and not self.motion_ok(carry):
+                    continue
                 T2 = self.poses[h2]
                 cands = self.clear_of(g1, g1.width, self.order_grasps(B, grasps[1], T2, g1))
                 for g2 in self.by_probability([g1], cands):

@@ -58,6 +58,14 @@ class HandoverConfig:
             for the next candidate instead of eating the whole ``max_expansions``.
         robust_window: The search orders candidates by success probability within windows of
             this many (in the heuristic order), so only reached candidates are checked.
+        prune: Prune with the configuration-free gripper pair test
+            (:meth:`planning.dual_arm.DualArmCell.grippers_collide`), check the carry to
+            handover 2 lazily and order first grasps by the room they leave the receiving
+            gripper (planner docs). The planning time is bounded much better (worst case over
+            40 seeds 16 s -> 4 s on the diamond L), but the plans differ: on parts whose plans
+            may need arm b to carry the object before grasp 3 it finds more of those (the
+            40 x 30 x 20 mm box: 7 of 10 plans, against 0 of 8), and that carry is where parts
+            slide in hand b (docs/objects.md). Off by default until that carry is made safe.
         n_grasps: Grasps in the plan: 3 (the paper's sequence a-b-a) or 4 (a-b-a-b: after
             grasp 3, arm ``b`` takes the object back from arm ``a`` (at grasp 3's object pose
             unless ``fourth_jaw_axis`` asks for another), with a grasp of grasp 1's group;
@@ -87,6 +95,7 @@ class HandoverConfig:
     min_contact_fraction: float = 0.6
     subtree_budget: int = 400
     robust_window: int = 16
+    prune: bool = False
     n_grasps: int = 3
     fourth_jaw_axis: tuple[float, float, float] | None = None
 

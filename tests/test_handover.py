@@ -280,3 +280,15 @@ def test_colliding_grippers_make_every_configuration_pair_collide():
     single = [cell.grippers_collide(held.T_object_grasp, held.width, g.T_object_grasp, w)
               for g, w in zip(others, widths, strict=True)]
     assert batch.tolist() == single and any(single) and not all(single)
+
+
+def test_the_pruned_search_returns_valid_plans_and_is_off_by_default(setup):
+    mesh, triplets, cell = setup
+    T_table = yaw_pose(*cell.pick_center[:2], cell.table_top_z, -0.7)
+    pruned = plan_handover(triplets, mesh, T_table, cell, np.random.default_rng(4), prune=True)
+    _verify(pruned, mesh, cell)
+    plain = plan_handover(triplets, mesh, T_table, cell, np.random.default_rng(4))
+    _verify(plain, mesh, cell)
+    # Pruning drops only receivers whose gripper hits the holder's: the nodes it skips are
+    # counted as arm collisions, not expanded.
+    assert pruned.expansions <= plain.expansions
