@@ -437,11 +437,13 @@ class _Search:
                 q_rel = closest_equivalent(hold.q_back, q_hold, self.cell.params)
                 carry = Motion("a: carry to handover 2", A, step1.q_retreat, q_hold, g1.width, g1,
                                B, self.home[B], self.home_width, None, self.T_lift)
-                # As in _handover_3: the carry, a long motion, is checked only once some second
-                # grasp fits at this hold; most holds have none.
+                # With pruning, as in _handover_3: the carry, a long motion, is checked only once
+                # some second grasp fits at this hold; most holds have none.
                 carry_ok = None
-                if not self.cfg.prune and not self.motion_ok(carry):
-                    continue
+                if not self.cfg.prune:
+                    if not self.motion_ok(carry):
+                        continue
+                    carry_ok = True
                 T2 = self.poses[h2]
                 cands = self.clear_of(g1, g1.width, self.order_grasps(B, grasps[1], T2, g1))
                 for g2 in self.by_probability([g1], cands):

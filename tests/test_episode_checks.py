@@ -49,4 +49,4 @@ def test_a_slide_in_the_holding_hand_between_readings_ends_slipped():
                     settle_time=0.1, min_motion_time=0.2)
     assert r.outcome is Outcome.SLIPPED and "sensed" in r.message
     assert r.checks.holder_slide[2] > 2.5e-4 and np.all(np.abs(r.checks.width_error) < 1e-4)
-    assert 0.3e-3 < r.slip[0] < 1e-3  # MuJoCo's truth: moved, below the 1 mm truth threshold
+    assert 0.5e-3 < r.slip[0] < 1e-3  # MuJoCo's truth: moved, below the 1 mm truth threshold
