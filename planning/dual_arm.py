@@ -103,6 +103,12 @@ class DualArmCell:
         table_center_xy: ``(2,)`` table centre in the world, m.
         handover_center: ``(3,)`` centre of the handover region in the world, m.
         pick_center: ``(3,)`` nominal table position of the object, world, m.
+        finger_margin: How much the finger boxes are shrunk, m, so that a pad resting on a
+            face reads free; negative grows them (a planning clearance).
+        inflation: How much ``gripper`` was grown for planning (:meth:`HandE.inflated`), m.
+            Two grown grippers of the two arms may then overlap by that much: each carries the
+            whole clearance against the object, the table and the other arm's links, so
+            between the two grippers the clearance is counted once, not twice.
     """
 
     gripper: HandE = field(default_factory=HandE)
@@ -125,8 +131,11 @@ class DualArmCell:
     handover_center: tuple[float, float, float] = (0.38, 0.0, 0.30)
     pick_center: tuple[float, float, float] = (0.35, 0.25, 0.0)
     finger_margin: float = 1e-3
+    inflation: float = 0.0
 
     def __post_init__(self) -> None:
+        if not (np.isfinite(self.inflation) and self.inflation >= 0):
+            raise ConfigError(f"inflation must be >= 0 m, got {self.inflation!r}")
         kin = URKinematics(gripper=self.gripper, params=self.params)
         geoms = [
             _capsule_geom(LINK_BODIES.index(c.body), c.radius, np.array(c.p_from),
@@ -155,11 +164,15 @@ class DualArmCell:
         object.__setattr__(self, "_gripper_cache", {})
         object.__setattr__(self, "_gripper_shapes",
                            [g.shape for g in geoms if g.body >= _WRIST_3])
+        object.__setattr__(self, "_gripper_grown",
+                           [g.body >= _HAND for g in geoms if g.body >= _WRIST_3])
         object.__setattr__(self, "_geom_body", np.array([g.body for g in geoms]))
         object.__setattr__(self, "_geom_T", np.stack([g.T_body_geom for g in geoms]))
         object.__setattr__(self, "_geom_radius", np.array([g.radius for g in geoms]))
         object.__setattr__(self, "_self_pairs", (self_pairs[0], self_pairs[1]))
         object.__setattr__(self, "_table_checked", np.array([g.body > 1 for g in geoms]))
+        # Hand and fingers: the grown part of a grown gripper (the wrist link is not grown).
+        object.__setattr__(self, "_grown", np.array([g.body >= _HAND for g in geoms]))
         object.__setattr__(self, "_table", (table, _transform(T_table)))
         object.__setattr__(self, "_T_base_world",
                            {k: se3.inverse(v) for k, v in self.T_world_base.items()})
@@ -238,7 +251,7 @@ class DualArmCell:
             ``None``, or a label ``"self:<arm>"``, ``"table:<arm>"``, ``"object:<arm>"``,
             ``"arms"`` or ``"object:table"`` naming what collides.
         """
-        req, res = coal.CollisionRequest(), coal.CollisionResult()
+        (req, req_grown), res = self._requests(), coal.CollisionResult()
         geoms = self._geoms
         placed = {arm: self._arm_geoms(arm, st) for arm, st in states.items()}
         tf_cache: dict[tuple[str, int], coal.Transform3s] = {}
@@ -250,12 +263,14 @@ class DualArmCell:
             return tf_cache[key]
 
         def hit(g1: coal.CollisionGeometry, T1: coal.Transform3s,
-                g2: coal.CollisionGeometry, T2: coal.Transform3s) -> bool:
+                g2: coal.CollisionGeometry, T2: coal.Transform3s,
+                request: coal.CollisionRequest = req) -> bool:
             res.clear()
-            return coal.collide(g1, T1, g2, T2, req, res) > 0
+            return coal.collide(g1, T1, g2, T2, request, res) > 0
 
         table, T_table = self._table
         si, sj = self._self_pairs
+        grown = self._grown
         for arm, (Ts, radii) in placed.items():
             p = Ts[:, :3, 3]
             if check_self:
@@ -276,7 +291,8 @@ class DualArmCell:
             diff = Ta[:, None, :3, 3] - Tb[None, :, :3, 3]
             d2 = np.sum(diff**2, axis=-1)
             for i, j in zip(*np.nonzero(d2 <= (ra[:, None] + rb[None, :]) ** 2), strict=True):
-                if hit(geoms[i].shape, tf(arms[0], i), geoms[j].shape, tf(arms[1], j)):
+                if hit(geoms[i].shape, tf(arms[0], i), geoms[j].shape, tf(arms[1], j),
+                       req_grown if grown[i] and grown[j] else req):
                     return "arms"
         if T_world_object is None:
             return None
@@ -337,15 +353,22 @@ class DualArmCell:
         d2 = np.sum((T1[None, :, None, :3, 3] - T2[:, None, :, :3, 3]) ** 2, axis=-1)
         near = d2 <= (r[:, None] + r[None, :]) ** 2  # bounding spheres, (N, G, G)
         out = np.zeros(len(T2s), dtype=bool)
-        req, res = coal.CollisionRequest(), coal.CollisionResult()
-        shapes = self._gripper_shapes
+        (req, req_grown), res = self._requests(), coal.CollisionResult()
+        shapes, grown = self._gripper_shapes, self._gripper_grown
         for n, i, j in zip(*np.nonzero(near), strict=True):
             if out[n]:
                 continue
             res.clear()
-            out[n] = coal.collide(shapes[i], _transform(T1[i]), shapes[j],
-                                  _transform(T2[n, j]), req, res) > 0
+            out[n] = coal.collide(shapes[i], _transform(T1[i]), shapes[j], _transform(T2[n, j]),
+                                  req_grown if grown[i] and grown[j] else req, res) > 0
         return bool(out[0]) if single else out
+
+    def _requests(self) -> tuple[coal.CollisionRequest, coal.CollisionRequest]:
+        """Coal requests: any pair, and two grown gripper parts (``inflation`` of overlap)."""
+        req, req_grown = coal.CollisionRequest(), coal.CollisionRequest()
+        if self.inflation > 0:
+            req_grown.security_margin = -self.inflation
+        return req, req_grown
 
     def _gripper_geoms(self, width: float) -> tuple[np.ndarray, np.ndarray]:
         """``(G, 4, 4)`` poses in the jaw frame of the gripper geometries, and their radii."""
@@ -418,12 +441,14 @@ class DualArmCell:
                 np.broadcast_to(np.asarray(T_world_objects, dtype=float), (K, 4, 4)),
                 object_collider, ((arm, pa), (other_arm, np.broadcast_to(pb, pa.shape))),
                 holder, object_on_table)
-        req, res = coal.CollisionRequest(), coal.CollisionResult()
+        (req, req_grown), res = self._requests(), coal.CollisionResult()
+        grown = self._grown
 
         def hit(g1: coal.CollisionGeometry, T1: coal.Transform3s,
-                g2: coal.CollisionGeometry, T2: coal.Transform3s) -> bool:
+                g2: coal.CollisionGeometry, T2: coal.Transform3s,
+                request: coal.CollisionRequest = req) -> bool:
             res.clear()
-            return coal.collide(g1, T1, g2, T2, req, res) > 0
+            return coal.collide(g1, T1, g2, T2, request, res) > 0
 
         tf_b: dict[int, coal.Transform3s] = {}
 
@@ -462,7 +487,8 @@ class DualArmCell:
                 return k, other_static
             for ij in arm_pairs[k]:
                 i, j = divmod(ij, n_other)
-                if hit(geoms[i].shape, tf_moving(i), geoms[j].shape, tf_other(j)):
+                if hit(geoms[i].shape, tf_moving(i), geoms[j].shape, tf_other(j),
+                       req_grown if grown[i] and grown[j] else req):
                     return k, "arms"
             if objects is None:
                 continue

@@ -662,9 +662,10 @@ def plan_handover(
     gripper = cell.gripper
     if cfg.clearance > 0:
         # Plan with a grown gripper and fingers that must not touch: the configurations are
-        # those of the real gripper (same pads and TCP), with the margin everywhere.
+        # those of the real gripper (same pads and TCP), with the margin everywhere, once
+        # between the two grippers.
         cell = dataclasses.replace(cell, gripper=cell.gripper.inflated(cfg.clearance),
-                                   finger_margin=-cfg.clearance)
+                                   finger_margin=-cfg.clearance, inflation=cfg.clearance)
     if len(triplets) == 0:
         raise ConfigError("plan_handover needs at least one triplet, got none")
     T_table = np.asarray(T_world_object_table, dtype=float)

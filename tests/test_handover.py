@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import coal
 import numpy as np
 import pytest
@@ -148,8 +150,6 @@ def test_collision_model_detects_the_obvious(setup):
 
 
 def test_clearance_keeps_the_grippers_away_from_the_object():
-    import dataclasses
-
     mesh = l_bar()
     cell = DualArmCell()
     groups = group_by_axis(plan_grasps(mesh, cell.gripper, np.random.default_rng(0)))
@@ -292,3 +292,36 @@ def test_the_pruned_search_returns_valid_plans_and_is_off_by_default(setup):
     # Pruning drops only receivers whose gripper hits the holder's: the nodes it skips are
     # counted as arm collisions, not expanded.
     assert pruned.expansions <= plain.expansions
+
+
+def test_two_grown_grippers_keep_the_clearance_between_them_once():
+    """Planning grows both grippers by the clearance c; between the two of them the cell then
+    allows an overlap of c (``inflation``), so the real grippers must be c apart, not 2c."""
+    c = 2e-3
+    real = DualArmCell(finger_margin=0.0)
+    grown = dataclasses.replace(real, gripper=real.gripper.inflated(c), finger_margin=-c,
+                                inflation=c)
+    doubled = dataclasses.replace(grown, inflation=0.0)
+    # The second gripper faces the first: approach axis reversed, fingertips towards each other.
+    flip = np.diag([1.0, -1.0, -1.0, 1.0])
+    width = 0.02
+
+    def facing(s: float) -> np.ndarray:
+        T = flip.copy()
+        T[2, 3] = s
+        return T
+
+    lo, hi = 0.0, 0.5  # the real grippers touch at the lo..hi boundary
+    assert real.grippers_collide(np.eye(4), width, facing(lo), width)
+    assert not real.grippers_collide(np.eye(4), width, facing(hi), width)
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if real.grippers_collide(np.eye(4), width, facing(mid), width) \
+            else (lo, mid)
+    for gap, grown_hits, doubled_hits in ((0.5 * c, True, True), (1.5 * c, False, True),
+                                          (2.5 * c, False, False)):
+        T = facing(hi + gap)
+        assert grown.grippers_collide(np.eye(4), width, T, width) == grown_hits, gap
+        assert doubled.grippers_collide(np.eye(4), width, T, width) == doubled_hits, gap
+    with pytest.raises(ConfigError, match="inflation must be >= 0"):
+        DualArmCell(inflation=-1e-3)
