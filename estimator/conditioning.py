@@ -89,14 +89,18 @@ def scaled_covariance(J: np.ndarray, *, normal_equations: bool = False) -> np.nd
             1e3: an error below 1e-13 relative) at a third of the cost.
     """
     if normal_equations:
-        # The column norms are the square roots of the normal matrix's diagonal.
         A = np.swapaxes(J, -1, -2) @ J
+        if A.ndim == 2:
+            # Cholesky needs no explicit scaling: without pivoting, its rounding errors (and
+            # those of the triangular inverse) are bounded relative to sqrt(A_ii A_jj), the
+            # same bound for any diagonal scaling of A (van der Sluis), so it succeeds and is
+            # accurate whenever it would be on the column-scaled matrix.
+            C = _spd_inverse(A)
+            if C is not None:
+                return C
+        # The column norms are the square roots of the normal matrix's diagonal.
         d = 1.0 / np.sqrt(np.diagonal(A, axis1=-2, axis2=-1))
         DD = d[..., :, None] * d[..., None, :]
-        if A.ndim == 2:
-            C = _spd_inverse(A * DD)
-            if C is not None:
-                return C * DD
         C = np.linalg.inv(A * DD) * DD
     else:
         D = _column_scale(J)

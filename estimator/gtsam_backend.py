@@ -32,6 +32,7 @@ from collections.abc import Sequence
 import gtsam
 import numpy as np
 
+from estimator import se3
 from estimator.backends import finish_estimate
 from estimator.conditioning import scaled_covariance, scaled_gauss_newton_step
 from estimator.diagnostics import DEFAULT_CONFIDENCE
@@ -108,13 +109,17 @@ def _sqrt_information_model(S: np.ndarray) -> gtsam.noiseModel.Gaussian:
 
 def _pose3_factors(
     observations: Sequence[GraspObservation], scales: np.ndarray, mestimator: object | None,
-    J0: np.ndarray | None = None,
+    J0: np.ndarray | None = None, graph: gtsam.NonlinearFactorGraph | None = None,
+    T_start: np.ndarray | None = None,
 ) -> list[gtsam.PriorFactorPose3]:
     """The grasps as C++ ``PriorFactorPose3`` factors (module docstring).
 
     Rows ``[0:3]`` of a factor's whitened error are the grasp's whitened residual (scaled by
     ``scales[k]``), rows ``[3:6]`` zero. ``J0`` is the information Jacobian of the grasps if the
-    caller has it: its rows ``3k:3k+3`` are the square-root information.
+    caller has it: its rows ``3k:3k+3`` are the square-root information. With ``graph`` the
+    factors are added to it in C++ (``addPriorPose3``) and the list is empty. With ``T_start``
+    the variable is ``inv(T_start) X`` (priors at ``inv(T_start) M``): the same errors and
+    body Jacobians, for a solve that starts at the identity.
     """
     n = len(observations)
     unit = scales is _UNIT_SCALES
@@ -140,6 +145,12 @@ def _pose3_factors(
     else:
         M = (np.array([o.T_ref_grasp for o in observations])
              @ np.array([o.T_grasp_object for o in observations]))
+    if T_start is not None:
+        M = se3.inverse(T_start) @ M
+    if graph is not None:
+        for k in range(n):
+            graph.addPriorPose3(_KEY, gtsam.Pose3(M[k]), models[k])
+        return []
     return [gtsam.PriorFactorPose3(_KEY, gtsam.Pose3(M[k]), models[k]) for k in range(n)]
 
 
@@ -151,16 +162,18 @@ def _graph(
     threshold: float = 1.0,
     factors: str = "custom",
     J0: np.ndarray | None = None,
+    T_start: np.ndarray | None = None,
 ) -> gtsam.NonlinearFactorGraph:
     """The graph: one factor per grasp of positive weight (in order), then the prior.
 
     ``J0``: the grasps' information Jacobian, if the caller has it (``"pose3"`` reuses it).
+    ``T_start``: plain least squares with ``"pose3"`` factors and no prior only, the graph of
+    ``inv(T_start) X`` (:func:`_pose3_factors`).
     """
     graph = gtsam.NonlinearFactorGraph()
     if weights is None and robust is None and factors == "pose3":
         # Plain least squares, every grasp (each estimate): no weights to apply.
-        for f in _pose3_factors(observations, _UNIT_SCALES, None, J0):
-            graph.add(f)
+        _pose3_factors(observations, _UNIT_SCALES, None, J0, graph, T_start)
         if prior is not None:
             graph.add(_prior_factor(prior))
         return graph
@@ -441,14 +454,20 @@ def estimate_gtsam(
             # A redescending kernel needs a start near the inliers' optimum: Huber's first.
             T0, its, _ = _optimise(_graph(obs, pr, robust="huber", threshold=threshold,
                                           factors=fac, J0=J0), T0, max_iterations)
-        graph = _graph(obs, pr, robust=robust, threshold=threshold, factors=fac, J0=J0)
-        if robust is None and pr is None and initial is None:
-            # From the exact closed form, within the noise of the optimum: Gauss-Newton.
-            solved = _gauss_newton(graph, T0, min(max_iterations, GAUSS_NEWTON_STEPS))
+        if robust is None and pr is None and initial is None and fac == "pose3":
+            # From the exact closed form, within the noise of the optimum: Gauss-Newton, on
+            # the graph of inv(T0) X from the identity (a Values made once: building one per
+            # call costs as much as a Gauss-Newton step).
+            solved = _gauss_newton(_graph(obs, pr, factors=fac, J0=J0, T_start=T0), None,
+                                   min(max_iterations, GAUSS_NEWTON_STEPS))
+        elif robust is None and pr is None and initial is None:
+            solved = _gauss_newton(_graph(obs, pr, factors=fac, J0=J0), T0,
+                                   min(max_iterations, GAUSS_NEWTON_STEPS))
         if solved is not None:
             values, iterations, delta, Ab_last = solved
             extra["polish_step"] = delta
         else:
+            graph = _graph(obs, pr, robust=robust, threshold=threshold, factors=fac, J0=J0)
             T, iterations, cost, values = _optimise_values(graph, T0, max_iterations)
         iterations += its
         if robust is not None:
@@ -465,6 +484,8 @@ def estimate_gtsam(
         extra["polish_step"] = delta.at(_KEY)
         iterations += 1  # the polishing step is a Gauss-Newton iteration too
     T = values.atPose3(_KEY).matrix()
+    if solved is not None and fac == "pose3":
+        T = T0 @ T  # the solve was of inv(T0) X
     t_solved = time.perf_counter()
     # The graph linearised at the solution: its whitened Jacobian is the information of the one
     # variable, whose inverse is GTSAM's marginal covariance (gtsam.Marginals); b is minus the
@@ -529,10 +550,16 @@ def _linear_step(
     return delta, linear, dx
 
 
+#: The identity at ``_KEY``, where :func:`_gauss_newton` starts a relative graph; never mutated
+#: (``retract`` returns new ``Values``).
+_IDENTITY = gtsam.Values()
+_IDENTITY.insert(_KEY, gtsam.Pose3())
+
+
 def _gauss_newton(
-    graph: gtsam.NonlinearFactorGraph, T_start: np.ndarray, steps: int
+    graph: gtsam.NonlinearFactorGraph, T_start: np.ndarray | None, steps: int
 ) -> tuple[gtsam.Values, int, np.ndarray, np.ndarray] | None:
-    """Undamped Gauss-Newton on ``graph`` from ``T_start``.
+    """Undamped Gauss-Newton on ``graph`` from ``T_start`` (``None``: the identity).
 
     Returns:
         ``(values, steps, last step, [A | b])``: the solution, the steps taken, the last
@@ -540,8 +567,11 @@ def _gauss_newton(
         taken that step before the solution. ``None`` if no step fell below :data:`STEP_TOL`
         within ``steps`` or the cost grew (the caller then runs Levenberg-Marquardt).
     """
-    values = gtsam.Values()
-    values.insert(_KEY, gtsam.Pose3(T_start))
+    if T_start is None:
+        values = _IDENTITY
+    else:
+        values = gtsam.Values()
+        values.insert(_KEY, gtsam.Pose3(T_start))
     cost = graph.error(values)
     for it in range(1, steps + 1):
         delta, linear, dx = _linear_step(graph, values)
