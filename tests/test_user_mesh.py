@@ -148,3 +148,30 @@ def test_parts_that_cannot_be_done_get_the_condition_and_numbers(capsys, tmp_pat
     assert code == 2 and out == ""
     assert err.count("\n") == 1
     assert re.search(match, err), err
+
+
+def test_a_part_without_a_plan_among_few_grasps_is_planned_again_with_more():
+    """plan_episode's fallback: when the grasps of ``samples`` leave no handover plan, it plans
+    again with the grasps of each ``more_samples`` count; a part that plans at once is planned
+    exactly as without it."""
+    from planning import l_bar
+    from planning.dual_arm import DualArmCell
+    from planning.errors import NoHandoverPlanError
+    from sim.mujoco.episode_setup import plan_episode
+
+    cell = DualArmCell()
+    box = trimesh.creation.box((0.04, 0.03, 0.02))
+    # The grasps of 60 samples on the box leave no plan (every node tried), those of 600 one.
+    with pytest.raises(NoHandoverPlanError) as few:
+        plan_episode(box, cell, np.random.default_rng(1), samples=60, more_samples=())
+    assert "surface samples" not in str(few.value)
+    with pytest.raises(NoHandoverPlanError, match=r"grasps of 60, 30 surface samples"):
+        plan_episode(box, cell, np.random.default_rng(1), samples=60, more_samples=(30,))
+    again, _ = plan_episode(box, cell, np.random.default_rng(1), samples=60,
+                            more_samples=(30, 61))
+    assert [s.arm for s in again.steps] == ["a", "b", "a"]
+    once, _ = plan_episode(l_bar(), cell, np.random.default_rng(3), samples=25)
+    plain, _ = plan_episode(l_bar(), cell, np.random.default_rng(3), samples=25,
+                            more_samples=())
+    assert [s.grasp.T_object_grasp.tobytes() for s in once.steps] == \
+        [s.grasp.T_object_grasp.tobytes() for s in plain.steps]

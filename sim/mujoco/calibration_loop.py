@@ -142,10 +142,12 @@ def candidate_plans(obj: str | trimesh.Trimesh, *, cell: DualArmCell | None = No
             for axis in axes:
                 extra = {} if axis is None else {"fourth_jaw_axis": tuple(axis)}
                 try:
+                    # One try per candidate: a candidate without a plan is skipped, the
+                    # others span the geometry (no second try with more grasps).
                     plan, T = plan_episode(part.mesh, variant, np.random.default_rng(s),
                                            samples=samples, clearance=clearance,
                                            T_table_object=part.T_table_object,
-                                           n_grasps=n_grasps, **extra)
+                                           more_samples=(), n_grasps=n_grasps, **extra)
                 except PlanningError:
                     continue
                 out.append(CalibrationPlan(plan, T, center, int(s)))

@@ -13,7 +13,8 @@ scalar where a ``float`` is declared becomes that float, so the range checks see
 * ``bool``: ``True``/``False`` (or a numpy bool);
 * ``str``: a string;
 * ``X | None``: ``None`` or an ``X``;
-* ``tuple[float, ...]`` of fixed length: that many finite reals;
+* ``tuple[float, float]`` (fixed length): that many finite reals; ``tuple[int, ...]``: any
+  number of integers;
 * a class: an instance of it (a dict is not a ``ContactSettings``).
 """
 
@@ -65,6 +66,10 @@ def _coerce(value: Any, hint: Any, where: str, error: type[Exception]) -> Any:
         return value
     if origin is tuple:
         args = typing.get_args(hint)
+        if len(args) == 2 and args[1] is Ellipsis:  # tuple[T, ...]: any length
+            if not isinstance(value, tuple | list | np.ndarray):
+                raise error(f"{where} must be a sequence, got {value!r}")
+            return tuple(_coerce(v, args[0], f"{where}[{i}]", error) for i, v in enumerate(value))
         if not isinstance(value, tuple | list | np.ndarray) or len(value) != len(args):
             raise error(f"{where} must be a sequence of {len(args)} numbers, got {value!r}")
         return tuple(_coerce(v, a, f"{where}[{i}]", error)

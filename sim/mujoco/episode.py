@@ -330,7 +330,9 @@ def run_episode(
                   if cfg.robust_planning else {})
         try:
             plan = plan_episode(mesh, cell, np.random.default_rng(seed),
-                                samples=cfg.planner_samples, clearance=cfg.planning_clearance,
+                                samples=cfg.planner_samples,
+                                more_samples=cfg.planner_more_samples,
+                                clearance=cfg.planning_clearance,
                                 T_table_object=part.T_table_object,
                                 pick_clearance=cfg.approach_opening, **robust)
         except UncertifiedPlanError as exc:

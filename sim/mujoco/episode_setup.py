@@ -18,7 +18,7 @@ from scipy.spatial.transform import Rotation
 from estimator import se3
 from planning.antipodal import plan_grasps
 from planning.dual_arm import DualArmCell
-from planning.errors import PlanningError
+from planning.errors import NoHandoverPlanError, PlanningError, UncertifiedPlanError
 from planning.errors import UnknownObjectError as PlanningUnknownObjectError
 from planning.grouping import group_by_axis
 from planning.handover import plan_handover
@@ -49,9 +49,17 @@ def part_of(obj: str | trimesh.Trimesh | Part) -> Part:
         raise SimConfigError(str(exc)) from exc
 
 
+#: Surface samples :func:`plan_episode` (and :class:`sim.mujoco.episode.EpisodeConfig`) retry
+#: with when no handover plan exists among the grasps of the first ``samples``: measured on a
+#: 40 x 30 x 20 mm box (2 mm clearance), the grasps of 600 samples left no plan on seeds 0 and 1
+#: of the CLI's box, those of 1500 gave one on each of seeds 0-3.
+MORE_SAMPLES = (1500,)
+
+
 def plan_episode(
     mesh: trimesh.Trimesh, cell: DualArmCell, rng: np.random.Generator, *, samples: int = 600,
     clearance: float = 2e-3, T_table_object: np.ndarray | None = None,
+    more_samples: tuple[int, ...] = MORE_SAMPLES,
     **handover: object,
 ) -> tuple[RegraspPlan, np.ndarray]:
     """Plan grasps, triplets and the handover for an object resting on the table.
@@ -61,6 +69,14 @@ def plan_episode(
         cell: The two-arm cell the plan is for.
         rng: Seeds the grasp sampler and the search order.
         samples: Surface samples of the antipodal grasp planner.
+        more_samples: When the search finds no plan among the grasps of ``samples`` (it tried
+            them all: :class:`planning.errors.NoHandoverPlanError`), plan again with the grasps
+            of each of these sample counts in turn, drawn from the same ``rng`` (so the result
+            still depends on the seed alone). A small part whose faces leave two grippers
+            little room needs more candidate grasps; a part that plans at ``samples`` is
+            planned exactly as without the fallback. A plan that exists but falls short of the
+            requested probability (:class:`planning.errors.UncertifiedPlanError`) is not
+            retried.
         clearance: Margin, m, by which the gripper (body and fingers) must clear the object on
             every planned motion; 0 plans with ``cell`` and the planner's defaults. The
             planner alone accepts paths that pass the object at any positive distance, and
@@ -86,12 +102,32 @@ def plan_episode(
     T_table = np.asarray(T_table_object, dtype=float).copy()
     T_table[:2, 3] += cell.pick_center[:2]
     T_table[2, 3] += cell.table_top_z
-    groups = group_by_axis(plan_grasps(mesh, cell.gripper, rng, n_samples=samples))
     # At the default 0.15 rad joint step a fingertip sweeps ~5 cm between checks and a
     # diamond-L approach passed 1.2 mm *through* a corner: check every 0.01 rad with a margin.
     checks = {"clearance": clearance, "max_joint_step": 0.01} if clearance > 0 else {}
-    plan = plan_handover(rank_triplets(groups), mesh, T_table, cell, rng, **checks, **handover)
-    return plan, T_table
+    def plan_with(n: int) -> RegraspPlan:
+        groups = group_by_axis(plan_grasps(mesh, cell.gripper, rng, n_samples=n))
+        return plan_handover(rank_triplets(groups), mesh, T_table, cell, rng, **checks,
+                             **handover)
+
+    counts = (samples, *more_samples)
+    for n in counts[:-1]:
+        try:
+            return plan_with(n), T_table
+        except UncertifiedPlanError:
+            raise
+        except NoHandoverPlanError:
+            pass  # every plan of these grasps tried: more candidate grasps next
+    try:
+        return plan_with(counts[-1]), T_table
+    except UncertifiedPlanError:
+        raise
+    except NoHandoverPlanError as exc:
+        if len(counts) == 1:
+            raise
+        raise NoHandoverPlanError(
+            f"{exc} (with the grasps of {', '.join(map(str, counts))} surface samples)",
+            exc.counts) from exc
 
 
 def motion_of(T_a: np.ndarray, T_b: np.ndarray) -> np.ndarray:

@@ -93,6 +93,9 @@ class EpisodeConfig:
         sigma_translation: Std the observations declare along the jaw axis, m.
         sigma_rotation: Tilt std the observations declare, rad.
         planner_samples: Surface samples of the antipodal grasp planner.
+        planner_more_samples: Sample counts to plan again with, in turn, when the grasps of
+            ``planner_samples`` leave no handover plan (``more_samples`` of
+            :func:`sim.mujoco.episode_setup.plan_episode`; ``()``: no second try).
         planning_clearance: Margin by which the gripper must clear the object on every
             planned motion, m (:func:`sim.mujoco.episode_setup.plan_episode`).
         robust_planning: Check every candidate grasp against the planner's belief and choose the
@@ -151,6 +154,7 @@ class EpisodeConfig:
     sigma_translation: float = 2e-4
     sigma_rotation: float = math.radians(0.1)
     planner_samples: int = 600
+    planner_more_samples: tuple[int, ...] = (1500,)
     planning_clearance: float = 2e-3
     robust_planning: bool = True
     plan_sigma_position: float | None = None
@@ -189,6 +193,9 @@ class EpisodeConfig:
             if not getattr(self, name) > 0:
                 raise SimConfigError(f"EpisodeConfig.{name} must be > 0, got "
                                      f"{getattr(self, name)!r}")
+        if not all(n > 0 for n in self.planner_more_samples):
+            raise SimConfigError(f"EpisodeConfig.planner_more_samples must all be > 0, got "
+                                 f"{self.planner_more_samples!r}")
 
     def planner_belief(self) -> PlacementBelief:
         """The :class:`planning.uncertainty.PlacementBelief` the planner checks against."""
