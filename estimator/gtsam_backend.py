@@ -20,6 +20,11 @@ Gauss–Newton step, and the marginal covariance from ``gtsam.Marginals`` in GTS
 LM stops on the relative decrease of the cost, which resolves the optimum only to ~1e-8 in
 whitened residual (~1e-11 m); the final Gauss–Newton step (in GTSAM, on the same graph) lands on
 it to machine precision, so both formulations give the same estimate to rounding (1e-12).
+
+Plain least squares from the exact closed form ``T0`` (no prior, no robust kernel, no
+``initial``) skips LM: undamped Gauss–Newton converges from there in three steps. With
+``"pose3"`` factors it solves for ``inv(T0) X`` (priors at ``inv(T0) M``, the same errors and
+body Jacobians) from the identity, so that no ``Values`` is built per call.
 """
 
 from __future__ import annotations
