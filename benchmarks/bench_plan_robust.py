@@ -3,8 +3,11 @@
 For each object and belief level, plans ``--seeds`` episodes exactly as
 :func:`sim.mujoco.episode.run_episode` does (grasp sampling, triplet ranking, handover search with
 the belief of the level) and prints the failure counts by kind (search budget, no plan,
-uncertified) and the time distribution (median, 95th percentile, max) of the handover search
-and of the whole planning. Baseline, in the same run: the same search without a belief and with
+uncertified), how many plans needed the second try with more grasps (``retried``: the grasps of
+600 samples gave no plan, by budget or by exhausting the search; see
+:func:`sim.mujoco.episode_setup.plan_episode`), and the time distribution (median, 95th
+percentile, max) of the handover search (of the try that planned) and of the whole planning.
+Baseline, in the same run: the same search without a belief and with
 the 6 mm approach opening per side of before issue 10 (the subtree budget and the motion-check
 order of issue 10 included) on the first ``--baseline-seeds`` seeds.
 
@@ -36,6 +39,7 @@ def run(obj: str, seeds: range, belief: PlacementBelief | None, cell: DualArmCel
         kw["prune"] = True
     kw["T_table_object"] = part.T_table_object
     search, total, fails, probs = [], [], {"budget": 0, "no plan": 0, "uncertified": 0}, []
+    retried = 0
     for seed in seeds:
         t = time.perf_counter()
         try:
@@ -49,10 +53,11 @@ def run(obj: str, seeds: range, belief: PlacementBelief | None, cell: DualArmCel
             continue
         total.append(time.perf_counter() - t)
         search.append(plan.planning_time)
+        retried += plan.grasp_samples != 600
         if plan.success_probability is not None:
             probs.append(plan.success_probability)
     return {"search": np.array(search), "total": np.array(total), "fails": fails,
-            "p": np.array(probs)}
+            "p": np.array(probs), "retried": retried}
 
 
 def row(name: str, r: dict, n: int) -> str:
@@ -63,7 +68,7 @@ def row(name: str, r: dict, n: int) -> str:
     f = r["fails"]
     p = f"{r['p'].mean():.3f}" if len(r["p"]) else "  -  "
     return (f"{name:<34} {n:>5} {f['budget']:>6} {f['no plan']:>7} {f['uncertified']:>5} "
-            f"{dist(r['search']):>17} {dist(r['total']):>17} {p:>6}")
+            f"{r['retried']:>7} {dist(r['search']):>17} {dist(r['total']):>17} {p:>6}")
 
 
 def main() -> None:
@@ -79,7 +84,8 @@ def main() -> None:
     levels = [("nominal (exact belief)", PlacementBelief(0.0, 0.0)),
               ("belief 5 mm / 5 deg", PlacementBelief(5e-3, math.radians(5)))]
     print(f"{'object / planner':<34} {'plans':>5} {'budget':>6} {'no plan':>7} {'uncert':>5} "
-          f"{'search med p95 max s':>17} {'total med p95 max s':>17} {'mean P':>6}")
+          f"{'retried':>7} {'search med p95 max s':>17} {'total med p95 max s':>17} "
+          f"{'mean P':>6}")
     for obj in args.objects:
         seeds = range(args.first_seed, args.first_seed + args.seeds)
         base = range(args.first_seed, args.first_seed + args.baseline_seeds)

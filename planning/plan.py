@@ -224,6 +224,10 @@ class RegraspPlan:
             which every belief sample passes this step and the earlier ones (``None``: no
             belief).
         belief: The belief the plan was checked against.
+        grasp_samples: Surface samples of the antipodal grasp planner whose grasps the plan
+            uses, where the caller recorded it (``sim.mujoco.episode_setup.plan_episode``
+            does, and plans again with more when the first grasps leave no plan); else
+            ``None``.
     """
 
     steps: tuple[GraspStep, ...]
@@ -238,6 +242,7 @@ class RegraspPlan:
     step_probabilities: tuple[float, ...] | None = None
     certificate: tuple[float, ...] | None = None
     belief: PlacementBelief | None = None
+    grasp_samples: int | None = None
 
     @property
     def success_probability(self) -> float | None:

@@ -169,9 +169,10 @@ def test_a_part_without_a_plan_among_few_grasps_is_planned_again_with_more():
         plan_episode(box, cell, np.random.default_rng(1), samples=60, more_samples=(30,))
     again, _ = plan_episode(box, cell, np.random.default_rng(1), samples=60,
                             more_samples=(30, 61))
-    assert [s.arm for s in again.steps] == ["a", "b", "a"]
+    assert [s.arm for s in again.steps] == ["a", "b", "a"] and again.grasp_samples == 61
     once, _ = plan_episode(l_bar(), cell, np.random.default_rng(3), samples=25)
     plain, _ = plan_episode(l_bar(), cell, np.random.default_rng(3), samples=25,
                             more_samples=())
     assert [s.grasp.T_object_grasp.tobytes() for s in once.steps] == \
         [s.grasp.T_object_grasp.tobytes() for s in plain.steps]
+    assert once.grasp_samples == plain.grasp_samples == 25

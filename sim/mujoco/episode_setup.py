@@ -9,6 +9,7 @@ in that order; ``sim.mujoco.episode`` re-exports :func:`plan_episode`.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -107,8 +108,9 @@ def plan_episode(
     checks = {"clearance": clearance, "max_joint_step": 0.01} if clearance > 0 else {}
     def plan_with(n: int) -> RegraspPlan:
         groups = group_by_axis(plan_grasps(mesh, cell.gripper, rng, n_samples=n))
-        return plan_handover(rank_triplets(groups), mesh, T_table, cell, rng, **checks,
+        plan = plan_handover(rank_triplets(groups), mesh, T_table, cell, rng, **checks,
                              **handover)
+        return dataclasses.replace(plan, grasp_samples=n)
 
     counts = (samples, *more_samples)
     for n in counts[:-1]:
