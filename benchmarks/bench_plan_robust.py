@@ -11,8 +11,8 @@ Baseline, in the same run: the same search without a belief and with
 the 6 mm approach opening per side of before issue 10 (the subtree budget and the motion-check
 order of issue 10 included) on the first ``--baseline-seeds`` seeds.
 
-Run: ``python benchmarks/bench_plan_robust.py [--seeds 100] [--first-seed 50000] [--prune]``
-(``--prune``: the belief levels with ``HandoverConfig(prune=True)``).
+Run: ``python benchmarks/bench_plan_robust.py [--seeds 100] [--first-seed 50000] [--prune]
+[--levels nominal 5mm]`` (``--prune``: the belief levels with ``HandoverConfig(prune=True)``).
 """
 
 from __future__ import annotations
@@ -79,10 +79,14 @@ def main() -> None:
     ap.add_argument("--objects", nargs="+", default=["l_bar", "diamond_l"])
     ap.add_argument("--prune", action="store_true",
                     help="plan with HandoverConfig(prune=True) (the belief levels only)")
+    ap.add_argument("--levels", nargs="+", choices=("nominal", "5mm"),
+                    default=["nominal", "5mm"], help="the belief levels to plan at")
     args = ap.parse_args()
     cell = DualArmCell()
-    levels = [("nominal (exact belief)", PlacementBelief(0.0, 0.0)),
-              ("belief 5 mm / 5 deg", PlacementBelief(5e-3, math.radians(5)))]
+    levels = [(name, belief) for key, name, belief in (
+        ("nominal", "nominal (exact belief)", PlacementBelief(0.0, 0.0)),
+        ("5mm", "belief 5 mm / 5 deg", PlacementBelief(5e-3, math.radians(5))))
+        if key in args.levels]
     print(f"{'object / planner':<34} {'plans':>5} {'budget':>6} {'no plan':>7} {'uncert':>5} "
           f"{'retried':>7} {'search med p95 max s':>17} {'total med p95 max s':>17} "
           f"{'mean P':>6}")
