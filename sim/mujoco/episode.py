@@ -74,6 +74,11 @@ from sim.mujoco.scene import SceneIndex, body_pose, cell_xml, object_model, site
 __all__ = ["EpisodeConfig", "EpisodeResult", "GraspRecord", "Outcome", "plan_episode",
            "run_episode"]
 
+#: The planned carries of an object that a hand holds after a handover, run at
+#: ``EpisodeConfig.carry_speed`` (the other motions at ``joint_speed``): hand b's to grasp 3 and,
+#: in four-grasp plans, hand a's to grasp 4.
+SLOW_CARRIES = ("b: carry to handover 3", "a: carry to handover 4")
+
 
 class _EpisodeFailedError(Exception):
     def __init__(self, outcome: Outcome, message: str) -> None:
@@ -437,7 +442,7 @@ def _execute(r: _Runner, plan: RegraspPlan, cfg: EpisodeConfig,
     r.open(a, s1.width_open)
     r.holder = b
     r.move(a, s2.q_holder_retreat)
-    if "b: carry to handover 3" in motions:
+    if SLOW_CARRIES[0] in motions:
         r.move(b, s3.q_holder, speed=cfg.carry_speed)
     r.move(a, s3.q_approach)
     r.move(a, s3.q_grasp)
@@ -448,10 +453,11 @@ def _execute(r: _Runner, plan: RegraspPlan, cfg: EpisodeConfig,
     r.move(b, s3.q_holder_retreat)
     r.wait(0.3)
     if len(plan.steps) > 3:
-        # Calibration sequence a-b-a-b: b takes the object back where a holds it (no carry).
+        # Calibration sequence a-b-a-b: b takes the object back from a, at grasp 3's pose or
+        # after a carries it to grasp 4's (slowly, as b's carry to grasp 3).
         s4 = plan.steps[3]
-        if "a: carry to handover 4" in motions:
-            r.move(a, s4.q_holder)
+        if SLOW_CARRIES[1] in motions:
+            r.move(a, s4.q_holder, speed=cfg.carry_speed)
         r.open(b, s4.width_open)
         r.move(b, s4.q_approach)
         r.move(b, s4.q_grasp)

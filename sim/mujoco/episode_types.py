@@ -72,9 +72,12 @@ class EpisodeConfig:
         finger_speed: Finger speed, m/s per finger.
         joint_speed: Peak joint speed of the planned motions, rad/s.
         carry_speed: Peak joint speed while arm b carries the object to the pose of grasp 3,
-            rad/s. Slower than ``joint_speed``: hand b's pads hold a part they have just
-            conformed to, and with pad friction 0.5 the user's 40 x 30 x 20 mm box slid
-            3.3-3.4 mm in them at 1.5 rad/s (docs/objects.md).
+            and (four-grasp plans) arm a to the pose of grasp 4, rad/s. Slower than
+            ``joint_speed``: the holding pads hold a part they have just conformed to, and with
+            pad friction 0.5 the user's 40 x 30 x 20 mm box slid 3.3-3.4 mm in them at
+            1.5 rad/s (docs/objects.md); the L bar slid 0.46-3.0 mm in hand a in 3 of 5
+            four-grasp calibration episodes whose arm a carried it to grasp 4 at 1.5 rad/s
+            (docs/error_model.md).
         min_motion_time: Shortest duration of a motion, s.
         settle_time: Wait after each motion and gripper action, s.
         close_timeout: Longest a closing may take before the outcome is decided, s.
