@@ -80,6 +80,8 @@ def _bias_study(seeds, args) -> None:
     t_cal = time.perf_counter() - t
     cal = calibrate_arm_base(cal_runs, "b", errors=em, on_unobservable="flag", **CONTACT)
     d = se3.log(se3.inverse(true_bias(em, cell, "b")) @ cal.T_bias)
+    slides = [None if r.checks is None else round(float(max(r.checks.holder_slide)) * 1e3, 4)
+              for r in cal_runs]
     lines = [f"calibration: {sum(r.outcome.value == 'success' for r in cal_runs)} of "
              f"{len(cal_runs)} chosen episodes succeeded ({t_cal:.0f} s with the choice)",
              f"  bias error rotation {math.degrees(np.linalg.norm(d[:3])):.5f} deg, translation "
@@ -90,7 +92,9 @@ def _bias_study(seeds, args) -> None:
              f"{np.degrees(d[:3]).round(5).tolist()}; {(d[3:] * 1e3).round(4).tolist()}",
              f"  candidates {len(candidates)}, grasps per chosen episode "
              f"{[len(r.grasps) for r in cal_runs]}",
-             "  unobservable: " + ("; ".join(cal.unobservable) or "none")]
+             "  unobservable: " + ("; ".join(cal.unobservable) or "none"),
+             "  left out: " + ("; ".join(cal.rejected) or "none"),
+             f"  sensed slide per episode (max over the holds, mm) {slides}"]
     print("\n".join(lines), flush=True)
     before = run_error_study("l_bar", seeds, em, **CONTACT)
     after = run_error_study("l_bar", seeds, em, calibration=cal, **CONTACT)
@@ -112,6 +116,7 @@ def _bias_study(seeds, args) -> None:
                                                   "calibration_outcomes": [
                                                       r.outcome.value for r in cal_runs],
                                                   "unobservable": list(cal.unobservable),
+                                                  "rejected": list(cal.rejected),
                                                   "lines": lines})
     if args.table1_episodes > 0:
         _table1_rows(em, cal, range(3000, 3000 + args.table1_episodes))

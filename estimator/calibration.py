@@ -98,6 +98,8 @@ class CalibrationResult:
         total_dof: Its degrees of freedom (residuals minus fitted unknowns).
         total_p_value: ``P(chi2(total_dof) > total_chi2)``: tiny when the data do not fit the
             model (see :attr:`consistent`).
+        rejected: Sentences naming each trial the caller left out of the calibration and why
+            (empty: every trial given was used).
     """
 
     T_bias: np.ndarray
@@ -112,6 +114,7 @@ class CalibrationResult:
     total_chi2: float
     total_dof: int
     total_p_value: float
+    rejected: tuple[str, ...] = ()
 
     @property
     def consistent(self) -> bool:

@@ -123,3 +123,46 @@ def test_four_grasp_trials_calibrate_the_base_translation_three_do_not():
     three = estimator.calibrate_handover_bias([t[:3] for t in trials], sim.T_world_base,
                                               arm="b", on_unobservable="flag", **kw)
     assert any("translation" in u for u in three.unobservable)
+
+
+def _result(outcome, slide, holders=(None, "a", "b", "a")):
+    from sim.mujoco.episode_checks import EpisodeChecks
+    from sim.mujoco.episode_types import GraspRecord
+
+    T = np.eye(4)
+    grasps = [GraspRecord("b" if h == "a" else "a", "admittance", T, T, T, T, np.zeros(1),
+                          np.zeros((1, 6)), 0.02, np.zeros(2), True, holder=h) for h in holders]
+    checks = EpisodeChecks(np.zeros(len(holders)), np.asarray(slide, dtype=float), None, "")
+    return EpisodeResult(outcome, "", [], T, {}, grasps, np.zeros(2), T, T, None, checks=checks)
+
+
+def test_a_calibration_episode_with_a_sensed_slide_is_rejected_with_the_reason():
+    from sim.mujoco.calibration_loop import CALIBRATION_SLIDE, calibration_rejection
+
+    still = _result(Outcome.SUCCESS, [0.0, 0.0, 3e-6, 2.1e-5])
+    slid = _result(Outcome.SUCCESS, [0.0, 0.0, 2e-6, 6.6e-5])
+    assert calibration_rejection(still) == ""
+    why = calibration_rejection(slid)
+    assert "arm 'a'" in why and "0.0660 mm" in why and "grasps 3 and 4" in why, why
+    assert calibration_rejection(slid, max_slide=1e-4) == ""
+    assert calibration_rejection(still, max_slide=2e-5) != ""
+    assert 2.1e-5 < CALIBRATION_SLIDE < 6.6e-5
+    failed = _result(Outcome.SLIPPED, [0.0, 0.0, 0.0, 3e-3])
+    assert calibration_rejection(failed) == "outcome slipped"
+
+
+@pytest.mark.parametrize("bad", [-1e-5, math.nan, math.inf, "0.1", True])
+def test_a_bad_slide_limit_is_a_named_error_with_the_value(bad):
+    from sim.mujoco.calibration_loop import calibration_rejection
+
+    with pytest.raises(SimConfigError, match="max_slide must be a finite number"):
+        calibration_rejection(_result(Outcome.SUCCESS, [0.0] * 4), max_slide=bad)
+
+
+def test_calibrate_arm_base_names_every_episode_it_leaves_out():
+    slid = _result(Outcome.SUCCESS, [0.0, 0.0, 0.0, 8e-5])
+    T = np.eye(4)
+    failed = EpisodeResult(Outcome.NO_CONTACT, "x", [], None, {}, [], np.zeros(2), T, T, None)
+    with pytest.raises(SimConfigError, match=r"episode 0: the pads of arm 'a' sensed .*0\.0800 "
+                                             r"mm.*episode 1: outcome no_contact"):
+        calibrate_arm_base([slid, failed])

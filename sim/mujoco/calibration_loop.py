@@ -51,10 +51,12 @@ from sim.mujoco.error_model import ErrorModel
 from sim.mujoco.handover_estimates import measured_grasps, reading_covariances, scalar_sigmas
 
 __all__ = [
+    "CALIBRATION_SLIDE",
     "CalibrationPlan",
     "bias_information",
     "calibrate_arm_base",
     "calibration_episodes",
+    "calibration_rejection",
     "candidate_plans",
     "choose_calibration_plans",
     "true_bias",
@@ -79,6 +81,16 @@ _SEEDS_FOUR = (0, 1, 2)
 #: Fourth jaw axes (world) of the candidate four-grasp plans: each pins the translation of arm
 #: b's base along itself.
 _AXES = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
+
+#: Largest slide of the object along a holding hand's pads between two readings (the pad
+#: sensor, :attr:`sim.mujoco.episode_checks.EpisodeChecks.holder_slide`) of an episode used
+#: for calibration, m. The calibration takes every hold between readings as rigid; the
+#: episode checks allow 0.25 mm (``check_slide_tolerance``), which is far more than a
+#: calibration can absorb. Measured (docs/error_model.md, calibration seeds 7800-7809): the
+#: episodes the rigid holds fit sensed 0.004-0.021 mm; the one that sensed 0.066 mm (its
+#: object turned 0.24 deg in hand a between grasps 3 and 4) made most of the bias
+#: translation error (0.43 mm, 0.08 mm with that hold made rigid from MuJoCo's truth).
+CALIBRATION_SLIDE = 5e-5
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -152,6 +164,32 @@ def candidate_plans(obj: str | trimesh.Trimesh, *, cell: DualArmCell | None = No
     return out
 
 
+def calibration_rejection(result: EpisodeResult, max_slide: float = CALIBRATION_SLIDE) -> str:
+    """Why an episode's readings cannot calibrate a base, in words ("" if they can).
+
+    Args:
+        result: The episode.
+        max_slide: Largest sensed slide along the holding pads between two readings, m
+            (:data:`CALIBRATION_SLIDE`).
+
+    Raises:
+        SimConfigError: ``max_slide`` is not a finite number >= 0.
+    """
+    if isinstance(max_slide, bool) or not (isinstance(max_slide, int | float)
+                                           and math.isfinite(max_slide) and max_slide >= 0):
+        raise SimConfigError(f"max_slide must be a finite number >= 0 (m), got {max_slide!r}")
+    if result.outcome is not Outcome.SUCCESS:
+        return f"outcome {result.outcome.value}"
+    slide = np.zeros(0) if result.checks is None else np.asarray(result.checks.holder_slide)
+    if len(slide) and float(slide.max()) > max_slide:
+        k = int(np.argmax(slide))
+        return (f"the pads of arm {result.grasps[k].holder!r} sensed the object sliding "
+                f"{slide[k] * 1e3:.4f} mm between the readings of grasps {k} and {k + 1} "
+                f"(more than {max_slide * 1e3:.4f} mm): the calibration takes that hold as "
+                f"rigid")
+    return ""
+
+
 def _planned_trial(plan: RegraspPlan, cell: DualArmCell, sigma_translation: float,
                    sigma_rotation: float) -> list[MeasuredGrasp]:
     """The noise-free readings a plan commands (FK of its planned configurations)."""
@@ -215,6 +253,7 @@ def choose_calibration_plans(candidates: Sequence[CalibrationPlan], n: int, *,
 def calibration_episodes(obj: str | trimesh.Trimesh, n: int, *, errors: ErrorModel | None = None,
                          seed: int = 0, arm: str = "b", cell: DualArmCell | None = None,
                          candidates: Sequence[CalibrationPlan] | None = None,
+                         max_slide: float = CALIBRATION_SLIDE,
                          **config: object) -> list[EpisodeResult]:
     """Run ``n`` handover episodes chosen to make every direction of ``arm``'s bias observable.
 
@@ -227,13 +266,15 @@ def calibration_episodes(obj: str | trimesh.Trimesh, n: int, *, errors: ErrorMod
         arm: The arm whose base will be calibrated.
         cell: The modelled cell.
         candidates: Candidate plans; default :func:`candidate_plans` of ``obj``.
+        max_slide: An episode whose pads sensed a larger slide is not used
+            (:func:`calibration_rejection`), m.
         **config: Fields of :class:`sim.mujoco.episode_types.EpisodeConfig`.
 
     The choice is sequential: each episode is the candidate that adds most information
-    (D-optimal, :func:`choose_calibration_plans`) to the episodes that succeeded so far; a
-    candidate whose episode failed is not chosen again (measured: some plans fail on most
-    placements, e.g. an object sliding in hand a while it carries it before grasp 4, and a
-    fixed choice then lost most of its episodes).
+    (D-optimal, :func:`choose_calibration_plans`) to the usable episodes so far; a candidate
+    whose episode failed or was not usable (:func:`calibration_rejection`) is not chosen again
+    (measured: some plans fail on most placements, e.g. an object sliding in hand a while it
+    carries it before grasp 4, and a fixed choice then lost most of its episodes).
 
     Returns:
         The ``n`` episodes' results in the order run (failed ones included, with their
@@ -259,7 +300,7 @@ def calibration_episodes(obj: str | trimesh.Trimesh, n: int, *, errors: ErrorMod
         r = run_episode(obj, seed + i, cell=cell, plan=(c.plan, c.T_world_object_assumed),
                         errors=errors, **config)
         results.append(r)
-        if r.outcome is Outcome.SUCCESS:
+        if not calibration_rejection(r, max_slide):
             succeeded.append(c)
         else:
             remaining = [x for x in remaining if x is not c]
@@ -302,34 +343,41 @@ def _pinned_part(result: CalibrationResult, T_world_base: np.ndarray) -> Calibra
 
 def calibrate_arm_base(results: Sequence[EpisodeResult], arm: str = "b", *,
                        errors: ErrorModel | None = None, cell: DualArmCell | None = None,
-                       on_unobservable: str = "raise", **config: object) -> CalibrationResult:
-    """Calibrate ``arm``'s base pose from the raw readings of successful episodes.
+                       on_unobservable: str = "raise", max_slide: float = CALIBRATION_SLIDE,
+                       **config: object) -> CalibrationResult:
+    """Calibrate ``arm``'s base pose from the raw readings of usable episodes.
 
     Args:
-        results: Episodes (failures are skipped).
+        results: Episodes; failures and episodes whose pads sensed the object sliding more
+            than ``max_slide`` are left out (:func:`calibration_rejection`), each named with
+            its reason in the result's ``rejected``.
         arm: The biased arm; the other arm's base is the gauge.
         errors: The error model whose encoder noise sets the reading sigmas (default: exact
             encoders, readings weighted at 1 µm / 1 µrad).
         cell: The modelled cell the readings went through.
         on_unobservable: ``"raise"`` :class:`estimator.UnobservableBiasError` (its message
             names the direction) or ``"flag"`` it in the result's ``unobservable``.
+        max_slide: Largest sensed slide along a holding hand's pads between two readings, m.
         **config: ``sigma_translation``/``sigma_rotation`` of the contact (as the episodes').
 
     Returns:
-        The :class:`estimator.CalibrationResult` (``T_bias`` in the world frame). With
+        The :class:`estimator.CalibrationResult` (``T_bias`` in the world frame; ``rejected``
+        the episodes left out, by index in ``results``, with the reason). With
         ``on_unobservable="flag"`` and directions not pinned, ``T_bias`` keeps only the pinned
         part (:func:`_pinned_part`) and ``unobservable`` names the rest.
 
     Raises:
-        SimConfigError: No successful episode.
+        SimConfigError: No usable episode (the reasons in the message).
     """
     cell = cell or DualArmCell()
     errors = errors or ErrorModel()
     cfg = EpisodeConfig(**config)  # type: ignore[arg-type]
-    ok = [r for r in results if r.outcome is Outcome.SUCCESS]
+    reasons = [calibration_rejection(r, max_slide) for r in results]
+    ok = [r for r, why in zip(results, reasons, strict=True) if not why]
+    rejected = tuple(f"episode {i}: {why}" for i, why in enumerate(reasons) if why)
     if not ok:
-        raise SimConfigError(f"calibrate_arm_base needs successful episodes; outcomes "
-                             f"{[r.outcome.value for r in results]}")
+        raise SimConfigError(f"calibrate_arm_base needs successful episodes without a sensed "
+                             f"slide; {'; '.join(rejected) or 'no episode given'}")
     trials, covs = [], []
     for r in ok:
         g = measured_grasps(r.grasps, r.plan, cell, sigma_translation=cfg.sigma_translation,
@@ -357,6 +405,7 @@ def calibrate_arm_base(results: Sequence[EpisodeResult], arm: str = "b", *,
         start = result.T_bias
     if result is None:
         raise SimConfigError(f"the base calibration did not converge: {failure}") from failure
+    result = dataclasses.replace(result, rejected=rejected)
     if result.unobservable:
         result = _pinned_part(result, cell.T_world_base[arm])
     if result.unobservable and on_unobservable == "raise":
