@@ -48,7 +48,7 @@ def _arm_meshes(cell: DualArmCell, arm: str, q: np.ndarray, width: float) -> lis
 
 def plan_scene(plan: RegraspPlan, cell: DualArmCell, mesh: trimesh.Trimesh, *,
                step: int) -> trimesh.Scene:
-    """The cell at the moment grasp ``step`` (0, 1, 2) closes on the object.
+    """The cell at the moment grasp ``step`` (0 .. ``len(plan.steps) - 1``) closes on the object.
 
     Args:
         plan: The plan.
@@ -59,8 +59,10 @@ def plan_scene(plan: RegraspPlan, cell: DualArmCell, mesh: trimesh.Trimesh, *,
     Returns:
         A scene in world coordinates (metres): table, object, both arms with their grippers.
     """
-    if step not in (0, 1, 2):
-        raise ConfigError(f"step must be 0, 1 or 2, got {step!r}")
+    n = len(plan.steps)
+    if isinstance(step, bool) or not isinstance(step, int) or not 0 <= step < n:
+        raise ConfigError(f"step must be an integer 0 .. {n - 1} (the plan has {n} grasps), "
+                          f"got {step!r}")
     s = plan.steps[step]
     scene = trimesh.Scene()
     table = trimesh.creation.box(extents=2.0 * np.asarray(cell.table_half_extents))
@@ -84,20 +86,20 @@ def plan_scene(plan: RegraspPlan, cell: DualArmCell, mesh: trimesh.Trimesh, *,
 
 def export_plan_glb(plan: RegraspPlan, cell: DualArmCell, mesh: trimesh.Trimesh,
                     path: str | Path, *, spacing: float = 1.2) -> Path:
-    """Write the three grasp moments side by side (along world ``-y``) to one GLB file.
+    """Write every grasp moment of the plan side by side (along world ``-y``) to one GLB file.
 
     Args:
         plan: The plan.
         cell: The cell.
         mesh: Object mesh, metres, object frame.
         path: Output ``.glb`` file.
-        spacing: Distance between the three snapshots, m.
+        spacing: Distance between the snapshots, m.
 
     Returns:
         The path written.
     """
     scene = trimesh.Scene()
-    for step in range(3):
+    for step in range(len(plan.steps)):
         shift = trimesh.transformations.translation_matrix((0.0, -spacing * step, 0.0))
         for name, geom in plan_scene(plan, cell, mesh, step=step).geometry.items():
             g = geom.copy()
@@ -109,7 +111,9 @@ def export_plan_glb(plan: RegraspPlan, cell: DualArmCell, mesh: trimesh.Trimesh,
 
 
 def plan_figure(plan: RegraspPlan, cell: DualArmCell, mesh: trimesh.Trimesh):
-    """The three grasp moments as a matplotlib figure (no display, no pyplot state).
+    """Every grasp moment of the plan (three, or four for a calibration sequence) as a figure.
+
+    No display and no pyplot state.
 
     Each panel is the scene of :func:`plan_scene` for one grasp without the table (whose top is
     the bottom of the axes), in world coordinates (mm); a legend names the colours: arm ``a``
@@ -128,10 +132,11 @@ def plan_figure(plan: RegraspPlan, cell: DualArmCell, mesh: trimesh.Trimesh):
     from matplotlib.patches import Patch
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
-    fig = Figure(figsize=(15, 5.2))
+    n = len(plan.steps)
+    fig = Figure(figsize=(5 * n, 5.2))
     FigureCanvasAgg(fig)
-    for step in range(3):
-        ax = fig.add_subplot(1, 3, step + 1, projection="3d")
+    for step in range(n):
+        ax = fig.add_subplot(1, n, step + 1, projection="3d")
         scene = plan_scene(plan, cell, mesh, step=step)
         # One collection, so that matplotlib depth-sorts every polygon against every other.
         tris, colors = [], []

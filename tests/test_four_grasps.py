@@ -116,3 +116,33 @@ def test_a_four_grasp_mujoco_episode_gives_four_readings(four):
     for name in ("exact", "handover_graph"):
         p, a = se3.relative_error(r.T_ref_object_true, r.estimates[name].T_ref_object)
         assert p < 1e-4 and math.degrees(a) < 0.05, (name, p, a)
+
+
+def test_every_carry_of_a_held_object_after_a_handover_is_a_slow_carry(along_axes):
+    from sim.mujoco.episode import SLOW_CARRIES
+    from sim.mujoco.episode_types import EpisodeConfig
+
+    # The y-axis plan needs arm a to re-orient the object before grasp 4 (docs/error_model.md).
+    labels = {m.label for p, _ in along_axes for m in p.motions}
+    assert "a: carry to handover 4" in labels
+    carries = {x for x in labels if "carry to handover" in x and not x.endswith(" 2")}
+    assert carries <= set(SLOW_CARRIES), carries - set(SLOW_CARRIES)
+    cfg = EpisodeConfig()
+    assert {k: getattr(cfg, f) for k, f in SLOW_CARRIES.items()} == {
+        "b: carry to handover 3": 0.5, "a: carry to handover 4": 0.1}
+    assert max(cfg.carry_speed, cfg.fourth_carry_speed) < cfg.joint_speed
+
+
+def test_the_plan_pictures_show_all_four_grasps(four, tmp_path):
+    import trimesh
+
+    from planning.plan_visual import export_plan_glb, plan_figure, plan_scene
+
+    plan, _ = four
+    scene = trimesh.load(export_plan_glb(plan, CELL, PART.mesh, tmp_path / "four.glb"))
+    assert len(scene.geometry) == 4 * (2 + 2 * 12)
+    fig = plan_figure(plan, CELL, PART.mesh)
+    assert [ax.get_title() for ax in fig.axes][-1] == "grasp 4: arm b (object held by arm a)"
+    assert len(fig.axes) == 4
+    with pytest.raises(ConfigError, match=r"step must be an integer 0 \.\. 3 .*got 4"):
+        plan_scene(plan, CELL, PART.mesh, step=4)
