@@ -74,10 +74,11 @@ from sim.mujoco.scene import SceneIndex, body_pose, cell_xml, object_model, site
 __all__ = ["EpisodeConfig", "EpisodeResult", "GraspRecord", "Outcome", "plan_episode",
            "run_episode"]
 
-#: The planned carries of an object that a hand holds after a handover, run at
-#: ``EpisodeConfig.carry_speed`` (the other motions at ``joint_speed``): hand b's to grasp 3 and,
-#: in four-grasp plans, hand a's to grasp 4.
-SLOW_CARRIES = ("b: carry to handover 3", "a: carry to handover 4")
+#: The planned carries of an object that a hand holds after a handover, and the
+#: ``EpisodeConfig`` field of their peak joint speed (the other motions run at ``joint_speed``):
+#: hand b's to grasp 3 and, in four-grasp plans, hand a's to grasp 4.
+SLOW_CARRIES = {"b: carry to handover 3": "carry_speed",
+                "a: carry to handover 4": "fourth_carry_speed"}
 
 
 class _EpisodeFailedError(Exception):
@@ -442,8 +443,8 @@ def _execute(r: _Runner, plan: RegraspPlan, cfg: EpisodeConfig,
     r.open(a, s1.width_open)
     r.holder = b
     r.move(a, s2.q_holder_retreat)
-    if SLOW_CARRIES[0] in motions:
-        r.move(b, s3.q_holder, speed=cfg.carry_speed)
+    if "b: carry to handover 3" in motions:
+        r.move(b, s3.q_holder, speed=getattr(cfg, SLOW_CARRIES["b: carry to handover 3"]))
     r.move(a, s3.q_approach)
     r.move(a, s3.q_grasp)
     records.append(_grasp(r, a, s3, cfg, admittance=cfg.admittance, holder=b))
@@ -454,10 +455,10 @@ def _execute(r: _Runner, plan: RegraspPlan, cfg: EpisodeConfig,
     r.wait(0.3)
     if len(plan.steps) > 3:
         # Calibration sequence a-b-a-b: b takes the object back from a, at grasp 3's pose or
-        # after a carries it to grasp 4's (slowly, as b's carry to grasp 3).
+        # after a carries it to grasp 4's (slowly: the calibration takes that hold as rigid).
         s4 = plan.steps[3]
-        if SLOW_CARRIES[1] in motions:
-            r.move(a, s4.q_holder, speed=cfg.carry_speed)
+        if "a: carry to handover 4" in motions:
+            r.move(a, s4.q_holder, speed=getattr(cfg, SLOW_CARRIES["a: carry to handover 4"]))
         r.open(b, s4.width_open)
         r.move(b, s4.q_approach)
         r.move(b, s4.q_grasp)

@@ -72,12 +72,14 @@ class EpisodeConfig:
         finger_speed: Finger speed, m/s per finger.
         joint_speed: Peak joint speed of the planned motions, rad/s.
         carry_speed: Peak joint speed while arm b carries the object to the pose of grasp 3,
-            and (four-grasp plans) arm a to the pose of grasp 4, rad/s. Slower than
-            ``joint_speed``: the holding pads hold a part they have just conformed to, and with
-            pad friction 0.5 the user's 40 x 30 x 20 mm box slid 3.3-3.4 mm in them at
-            1.5 rad/s (docs/objects.md); the L bar slid 0.46-3.0 mm in hand a in 3 of 5
-            four-grasp calibration episodes whose arm a carried it to grasp 4 at 1.5 rad/s
-            (docs/error_model.md).
+            rad/s. Slower than ``joint_speed``: hand b's pads hold a part they have just
+            conformed to, and with pad friction 0.5 the user's 40 x 30 x 20 mm box slid
+            3.3-3.4 mm in them at 1.5 rad/s (docs/objects.md).
+        fourth_carry_speed: Peak joint speed while arm a carries the object to the pose of
+            grasp 4 (four-grasp calibration sequences), rad/s. A calibration takes that hold as
+            rigid. Measured on the L bar (docs/error_model.md, seeds 7800-7809): the object
+            moved in hand a about in proportion to the speed, 0.20-1.49 mm at 1.5 rad/s and
+            0.09-0.50 mm at 0.5 rad/s.
         min_motion_time: Shortest duration of a motion, s.
         settle_time: Wait after each motion and gripper action, s.
         close_timeout: Longest a closing may take before the outcome is decided, s.
@@ -141,6 +143,7 @@ class EpisodeConfig:
     finger_speed: float = 0.05
     joint_speed: float = 1.5
     carry_speed: float = 0.5
+    fourth_carry_speed: float = 0.1
     min_motion_time: float = 0.3
     settle_time: float = 0.2
     close_timeout: float = 3.0
@@ -186,7 +189,7 @@ class EpisodeConfig:
                 raise SimConfigError(f"EpisodeConfig.{name} must be None or finite and >= 0, "
                                      f"got {v!r}")
         for name in ("stiffness", "mass", "inertia", "grip_force", "joint_speed", "carry_speed",
-                     "finger_speed",
+                     "fourth_carry_speed", "finger_speed",
                      "close_timeout", "sigma_translation", "sigma_rotation", "ik_tolerance",
                      "planner_samples", "plan_belief_samples"):
             if not getattr(self, name) > 0:
