@@ -33,6 +33,7 @@ in :mod:`sim.mujoco.episode_setup`, both re-exported here.
 from __future__ import annotations
 
 import dataclasses
+import logging
 import math
 import time
 from collections.abc import Callable
@@ -47,6 +48,7 @@ from planning.dual_arm import DualArmCell
 from planning.errors import PlanningError, UncertifiedPlanError
 from planning.parts import Part
 from planning.plan import RegraspPlan
+from planning.straight_line import straight_line_waypoints
 from planning.ur_kinematics import URKinematics
 from sim.errors import SimConfigError
 from sim.mujoco.admittance import AdmittanceLaw, AdmittanceParams, RestWindow, WrenchFilter
@@ -77,6 +79,8 @@ __all__ = ["EpisodeConfig", "EpisodeResult", "GraspRecord", "Outcome", "plan_epi
 #: The planned carries of an object that a hand holds after a handover, and the
 #: ``EpisodeConfig`` field of their peak joint speed (the other motions run at ``joint_speed``):
 #: hand b's to grasp 3 and, in four-grasp plans, hand a's to grasp 4.
+_log = logging.getLogger(__name__)
+
 SLOW_CARRIES = {"b: carry to handover 3": "carry_speed",
                 "a: carry to handover 4": "fourth_carry_speed"}
 
@@ -209,6 +213,38 @@ class _Runner:
             # Quintic time scaling: zero velocity and acceleration at both ends; peak speed
             # 1.875 * distance / duration.
             self.servo[arm].q_target = q0 + (q1 - q0) * (10 * s**3 - 15 * s**4 + 6 * s**5)
+            self.step()
+            if i % 50 == 0:
+                self.check_holding()
+        self.wait(self.cfg.settle_time)
+
+    def move_line(self, arm: str, q_to: np.ndarray) -> None:
+        """:meth:`move`, with the jaw on the straight line between its two poses.
+
+        The line's joint waypoints (:func:`planning.straight_line.straight_line_waypoints`,
+        1 mm apart) are followed with the quintic time scaling of :meth:`move` along the
+        path; its duration is that of the largest joint travel along the waypoints. Where the
+        line has no continuous IK branch, the motion runs in joint space (logged).
+        """
+        if not self.cfg.straight_approach:
+            self.move(arm, q_to)
+            return
+        q0 = self.servo[arm].q_target.copy()
+        path = straight_line_waypoints(self.cell, arm, q0, q_to)
+        if path is None:
+            _log.warning("arm %r: no continuous IK along the straight line to %s; moving in "
+                         "joint space", arm, np.round(np.asarray(q_to), 4).tolist())
+            self.move(arm, q_to)
+            return
+        travel = float(np.abs(np.diff(path, axis=0)).sum(axis=0).max())
+        duration = max(self.cfg.min_motion_time, 1.875 * travel / self.cfg.joint_speed)
+        n = math.ceil(duration / self.dt)
+        last = len(path) - 1
+        for i in range(1, n + 1):
+            s = i / n
+            x = last * (10 * s**3 - 15 * s**4 + 6 * s**5)
+            k = min(int(x), last - 1)
+            self.servo[arm].q_target = path[k] + (path[k + 1] - path[k]) * (x - k)
             self.step()
             if i % 50 == 0:
                 self.check_holding()
@@ -431,29 +467,29 @@ def _execute(r: _Runner, plan: RegraspPlan, cfg: EpisodeConfig,
     a, b = s1.arm, s2.arm
     r.open(a, s1.width_open)
     r.move(a, motions["a: approach 1"].q_to)
-    r.move(a, s1.q_grasp)
+    r.move_line(a, s1.q_grasp)
     records.append(_grasp(r, a, s1, cfg, admittance=False, holder=None))
     r.holder = a
     r.move(a, s1.q_retreat)
     r.move(a, s2.q_holder)
     r.open(b, s2.width_open)
     r.move(b, s2.q_approach)
-    r.move(b, s2.q_grasp)
+    r.move_line(b, s2.q_grasp)
     records.append(_grasp(r, b, s2, cfg, admittance=cfg.admittance, holder=a))
     # The receiver keeps its conformed pose from here on: its admittance is frozen.
     r.holder = None
     r.open(a, s1.width_open)
     r.holder = b
-    r.move(a, s2.q_holder_retreat)
+    r.move_line(a, s2.q_holder_retreat)
     if "b: carry to handover 3" in motions:
         r.move(b, s3.q_holder, speed=getattr(cfg, SLOW_CARRIES["b: carry to handover 3"]))
     r.move(a, s3.q_approach)
-    r.move(a, s3.q_grasp)
+    r.move_line(a, s3.q_grasp)
     records.append(_grasp(r, a, s3, cfg, admittance=cfg.admittance, holder=b))
     r.holder = None
     r.open(b, s2.width_open)
     r.holder = a
-    r.move(b, s3.q_holder_retreat)
+    r.move_line(b, s3.q_holder_retreat)
     r.wait(0.3)
     if len(plan.steps) > 3:
         # Calibration sequence a-b-a-b: b takes the object back from a, at grasp 3's pose or
@@ -463,12 +499,12 @@ def _execute(r: _Runner, plan: RegraspPlan, cfg: EpisodeConfig,
             r.move(a, s4.q_holder, speed=getattr(cfg, SLOW_CARRIES["a: carry to handover 4"]))
         r.open(b, s4.width_open)
         r.move(b, s4.q_approach)
-        r.move(b, s4.q_grasp)
+        r.move_line(b, s4.q_grasp)
         records.append(_grasp(r, b, s4, cfg, admittance=cfg.admittance, holder=a))
         r.holder = None
         r.open(a, s3.width_open)
         r.holder = b
-        r.move(a, s4.q_holder_retreat)
+        r.move_line(a, s4.q_holder_retreat)
         r.wait(0.3)
 
 

@@ -80,6 +80,13 @@ class EpisodeConfig:
             rigid. Measured on the L bar (docs/error_model.md, seeds 7800-7809): the object
             moved in hand a about in proportion to the speed, 0.20-1.49 mm at 1.5 rad/s and
             0.09-0.50 mm at 0.5 rad/s.
+        straight_approach: Move each jaw onto its grasp and away from it along the straight
+            line of its approach axis (the planner's approach check sweeps the fingers along
+            that line), as a robot's linear move; ``False``: interpolate those motions in joint
+            space as all others, whose jaw path left the line by up to 2.6 mm on the
+            ``stepped_block``'s 60 mm approach and made the open finger hit a 40 mm wide face
+            (docs/simulation.md, "Straight approaches"). Results before 2026-12-23 were
+            measured with ``False``.
         min_motion_time: Shortest duration of a motion, s.
         settle_time: Wait after each motion and gripper action, s.
         close_timeout: Longest a closing may take before the outcome is decided, s.
@@ -147,6 +154,7 @@ class EpisodeConfig:
     joint_speed: float = 1.5
     carry_speed: float = 0.5
     fourth_carry_speed: float = 0.1
+    straight_approach: bool = True
     min_motion_time: float = 0.3
     settle_time: float = 0.2
     close_timeout: float = 3.0
