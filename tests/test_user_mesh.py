@@ -14,6 +14,7 @@ import pytest
 import trimesh
 
 import planning
+from sim import Outcome
 from sim.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -90,6 +91,24 @@ def test_simulate_mesh_runs_mujoco_on_the_users_part(capsys, box_stl, tmp_path):
         log = json.loads((tmp_path / "log.json").read_text())
         assert log["metadata"]["object"] == str(box_stl)
         assert np.allclose(np.array(log["T_ref_object_true"]), T_true)
+
+
+def test_robustness_mesh_studies_the_users_part(capsys, box_stl, tmp_path):
+    code, out, err = _run(capsys, "robustness", "--mesh", box_stl, "--scale", "0.001",
+                          "--levels", "2:1.5", "--episodes", "1", "--seed", "0",
+                          "--limit-samples", "10", "--out", tmp_path)
+    assert code == 0, err
+    assert "| box_mm | 2 mm / 1.5 deg | " in out
+    rows = json.loads((tmp_path / "episodes.json").read_text())["episodes"]
+    assert [(r["obj"], r["seed"]) for r in rows] == [("box_mm", 0)]
+    assert rows[0]["outcome"] in {o.value for o in Outcome}
+    assert (tmp_path / "success_vs_uncertainty.png").stat().st_size > 0
+
+
+def test_robustness_scale_without_mesh_is_a_named_error(capsys, tmp_path):
+    code, _, err = _run(capsys, "robustness", "--objects", "l_bar", "--scale", "0.001",
+                        "--episodes", "1", "--out", tmp_path)
+    assert code == 2 and "--scale applies to --mesh only" in err
 
 
 def test_simulate_without_a_plan_is_one_line_exit_2_with_a_suggestion(capsys, box_stl,

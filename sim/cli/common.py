@@ -20,10 +20,12 @@ from planning.parts import Part, get_part, load_part, part_names
 
 __all__ = [
     "add_executor_arguments",
+    "add_mesh_arguments",
     "add_part_arguments",
     "display_rotation_vector",
     "format_pose",
     "make_executor",
+    "mesh_part_from_args",
     "out_dir",
     "part_from_args",
     "part_name",
@@ -37,9 +39,15 @@ def add_part_arguments(p: argparse.ArgumentParser, *, default: str = "l_bar") ->
     src = p.add_mutually_exclusive_group()
     src.add_argument("--object", choices=part_names(), default=default,
                      help=f"a built-in part (default: {default})")
-    src.add_argument("--mesh", default=None, metavar="FILE",
-                     help="your part: STL, OBJ, PLY, GLB (metres unless --scale) or STEP "
-                     "(its own unit)")
+    add_mesh_arguments(p, src)
+
+
+def add_mesh_arguments(p: argparse.ArgumentParser, group: argparse._MutuallyExclusiveGroup
+                       ) -> None:
+    """``--mesh FILE`` (in ``group``, exclusive with the built-in part) and its options."""
+    group.add_argument("--mesh", default=None, metavar="FILE",
+                       help="your part: STL, OBJ, PLY, GLB (metres unless --scale) or STEP "
+                       "(its own unit)")
     p.add_argument("--scale", type=float, default=None,
                    help="scale the mesh by this factor (0.001 for a mesh in millimetres)")
     p.add_argument("--rest", type=int, default=0,
@@ -47,13 +55,23 @@ def add_part_arguments(p: argparse.ArgumentParser, *, default: str = "l_bar") ->
                    "(default 0)")
 
 
-def part_from_args(args: argparse.Namespace) -> Part:
-    """The :class:`planning.parts.Part` that :func:`add_part_arguments` describes."""
+def mesh_part_from_args(args: argparse.Namespace) -> Part | None:
+    """The part of ``--mesh`` (:func:`add_mesh_arguments`), or ``None`` without one.
+
+    Raises:
+        MeshError: ``--scale`` without ``--mesh``, or a mesh that cannot be loaded.
+    """
     if args.mesh is None:
         if args.scale is not None:
             raise MeshError("--scale applies to --mesh only; built-in parts are in metres")
-        return get_part(args.object)
+        return None
     return load_part(args.mesh, scale=args.scale, rest=args.rest)
+
+
+def part_from_args(args: argparse.Namespace) -> Part:
+    """The :class:`planning.parts.Part` that :func:`add_part_arguments` describes."""
+    part = mesh_part_from_args(args)
+    return get_part(args.object) if part is None else part
 
 
 def part_name(args: argparse.Namespace) -> str:

@@ -5,8 +5,15 @@ from __future__ import annotations
 import argparse
 from typing import IO
 
-from planning.parts import part_names
-from sim.cli.common import add_executor_arguments, make_executor, out_dir, progress_bar
+from planning.parts import Part, part_names
+from sim.cli.common import (
+    add_executor_arguments,
+    add_mesh_arguments,
+    make_executor,
+    mesh_part_from_args,
+    out_dir,
+    progress_bar,
+)
 from sim.errors import SimConfigError
 from sim.studies.robustness import (
     DEFAULT_LEVELS,
@@ -30,8 +37,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "(seeds SEED .. SEED+EPISODES-1 at every level), compute each level's physical limit, "
         "and write table.md, episodes.json and PNG figures into OUT.",
     )
-    p.add_argument("--objects", nargs="+", choices=part_names(), default=["l_bar", "diamond_l"],
-                   help="built-in parts to study (docs/objects.md)")
+    src = p.add_mutually_exclusive_group()
+    src.add_argument("--objects", nargs="+", choices=part_names(),
+                     default=["l_bar", "diamond_l"],
+                     help="built-in parts to study (docs/objects.md)")
+    add_mesh_arguments(p, src)
     p.add_argument("--levels", nargs="+", type=_level,
                    default=list(DEFAULT_LEVELS), metavar="MM:DEG",
                    help="Gaussian placement sigmas, x/y in mm and yaw in deg "
@@ -59,16 +69,22 @@ def _level(text: str) -> Level:
 
 def run(args: argparse.Namespace, out: IO[str]) -> int:
     """Run the subcommand; returns the exit code."""
-    total = len(args.objects) * len(args.levels) * args.episodes
+    part = mesh_part_from_args(args)
+    objects: list[str | Part] = list(args.objects) if part is None else [part]
+    total = len(objects) * len(args.levels) * args.episodes
     with make_executor(args) as executor, progress_bar(total, "robustness") as advance:
-        rows = run_study(args.objects, args.levels, episodes=args.episodes, seed=args.seed,
+        rows = run_study(objects, args.levels, episodes=args.episodes, seed=args.seed,
                          executor=executor, progress=advance,
                          min_plan_probability=args.min_plan_probability)
     folder = out_dir(args.out)
     if args.append:
         rows = merge_rows(load_rows(folder / "episodes.json"), rows)
-    pairs = sorted({(r.obj, (r.sigma_position, r.sigma_yaw)) for r in rows})
-    limits = {(o, Level(*lv).label): physical_limit(o, Level(*lv), samples=args.limit_samples)
+    # A row of an earlier run on another mesh (--append) has no part to compute a limit for.
+    known = {o if isinstance(o, str) else o.name: o for o in objects}
+    known |= {n: n for n in part_names() if n not in known}
+    pairs = sorted({(r.obj, (r.sigma_position, r.sigma_yaw)) for r in rows if r.obj in known})
+    limits = {(o, Level(*lv).label): physical_limit(known[o], Level(*lv),
+                                                    samples=args.limit_samples)
               for o, lv in pairs}
     table, files = write_report(folder, rows, limits)
     out.write(table + "\n\nwrote " + ", ".join(map(str, files)) + "\n")

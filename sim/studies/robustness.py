@@ -27,7 +27,7 @@ import numpy as np
 from estimator import kernels, se3
 from planning.antipodal import plan_grasps
 from planning.dual_arm import DualArmCell
-from planning.parts import resolve_part
+from planning.parts import Part, resolve_part
 from planning.uncertainty import PlacementBelief, RobustChecker, first_step
 from sim.errors import SimConfigError
 from sim.mujoco.episode import Outcome, run_episode
@@ -104,8 +104,12 @@ class EpisodeRow:
     wall_time: float
 
 
-def run_one(obj: str, level: Level, seed: int, config: dict) -> EpisodeRow:
-    """Run one episode of the study (a module-level function: pool workers pickle it)."""
+def run_one(obj: str | Part, level: Level, seed: int, config: dict) -> EpisodeRow:
+    """Run one episode of the study (a module-level function: pool workers pickle it).
+
+    ``obj``: a built-in part name or a :class:`planning.parts.Part` (a user's mesh), whose
+    ``name`` the row carries.
+    """
     import time
 
     t0 = time.perf_counter()
@@ -120,7 +124,8 @@ def run_one(obj: str, level: Level, seed: int, config: dict) -> EpisodeRow:
     plan = r.plan
     prob = plan.success_probability if plan is not None else None
     cert = plan.certificate[-1] if plan is not None and plan.certificate else math.nan
-    return EpisodeRow(obj, level.sigma_position, level.sigma_yaw, seed, r.outcome.value,
+    name = obj if isinstance(obj, str) else obj.name
+    return EpisodeRow(name, level.sigma_position, level.sigma_yaw, seed, r.outcome.value,
                       r.message, float(np.hypot(E[0, 3], E[1, 3])),
                       abs(math.atan2(E[1, 0], E[0, 0])), ep, er,
                       math.nan if prob is None else prob, float(cert),
@@ -128,14 +133,15 @@ def run_one(obj: str, level: Level, seed: int, config: dict) -> EpisodeRow:
                       time.perf_counter() - t0)
 
 
-def run_study(objects: Sequence[str], levels: Sequence[Level], *, episodes: int, seed: int,
+def run_study(objects: Sequence[str | Part], levels: Sequence[Level], *, episodes: int, seed: int,
               executor: concurrent.futures.Executor | None = None,
               progress: Callable[[int], None] | None = None, **config: object
               ) -> list[EpisodeRow]:
     """Run ``episodes`` episodes per object and level; rows in (object, level, seed) order.
 
     Args:
-        objects: Object names (``"l_bar"``, ``"diamond_l"``).
+        objects: Built-in part names (``"l_bar"``, ``"diamond_l"``) or
+            :class:`planning.parts.Part` objects (a user's mesh, :func:`planning.load_part`).
         levels: Placement levels.
         episodes: Episodes per object and level.
         seed: First seed; episode ``i`` of every level uses ``seed + i``.
@@ -179,7 +185,7 @@ def merge_rows(old: Sequence[EpisodeRow], new: Sequence[EpisodeRow]) -> list[Epi
     return [merged[k] for k in sorted(merged)]
 
 
-def physical_limit(obj: str, level: Level, *, samples: int = 200, seed: int = 0,
+def physical_limit(obj: str | Part, level: Level, *, samples: int = 200, seed: int = 0,
                    cell: DualArmCell | None = None) -> float:
     """Probability that *some* first grasp fits the object, at a placement drawn from ``level``.
 
@@ -189,7 +195,7 @@ def physical_limit(obj: str, level: Level, *, samples: int = 200, seed: int = 0,
     alone, with no arm, IK or handover constraint): an upper bound on any plan's success.
 
     Args:
-        obj: Object name.
+        obj: A built-in part name or a :class:`planning.parts.Part`.
         level: The placement model (Gaussian).
         samples: Placement samples.
         seed: Seeds the samples and the grasp sampler.
