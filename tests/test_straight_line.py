@@ -17,8 +17,7 @@ def cell() -> DualArmCell:
 def _approach_pair(cell: DualArmCell, arm: str, rng: np.random.Generator
                    ) -> tuple[np.ndarray, np.ndarray]:
     """A reachable grasp pose, downward jaw, and the pose 60 mm back along its approach axis."""
-    T_world_base = cell.T_world_base[arm]
-    p = T_world_base[:3, 3] + np.array([0.0, 0.0, 0.0])
+    p = cell.T_world_base[arm][:3, 3]
     for _ in range(100):
         yaw = rng.uniform(-np.pi, np.pi)
         c, s = np.cos(yaw), np.sin(yaw)

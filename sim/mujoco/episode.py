@@ -76,11 +76,11 @@ from sim.mujoco.scene import SceneIndex, body_pose, cell_xml, object_model, site
 __all__ = ["EpisodeConfig", "EpisodeResult", "GraspRecord", "Outcome", "plan_episode",
            "run_episode"]
 
+_log = logging.getLogger(__name__)
+
 #: The planned carries of an object that a hand holds after a handover, and the
 #: ``EpisodeConfig`` field of their peak joint speed (the other motions run at ``joint_speed``):
 #: hand b's to grasp 3 and, in four-grasp plans, hand a's to grasp 4.
-_log = logging.getLogger(__name__)
-
 SLOW_CARRIES = {"b: carry to handover 3": "carry_speed",
                 "a: carry to handover 4": "fourth_carry_speed"}
 
@@ -203,41 +203,39 @@ class _Runner:
         self.check_holding()
 
     def move(self, arm: str, q_to: np.ndarray, speed: float | None = None) -> None:
+        """Move ``arm`` to ``q_to`` along the straight line in joint space."""
         q0 = self.servo[arm].q_target.copy()
-        q1 = np.asarray(q_to, dtype=float)
-        speed = self.cfg.joint_speed if speed is None else speed
-        duration = max(self.cfg.min_motion_time, 1.875 * float(np.max(np.abs(q1 - q0))) / speed)
-        n = math.ceil(duration / self.dt)
-        for i in range(1, n + 1):
-            s = i / n
-            # Quintic time scaling: zero velocity and acceleration at both ends; peak speed
-            # 1.875 * distance / duration.
-            self.servo[arm].q_target = q0 + (q1 - q0) * (10 * s**3 - 15 * s**4 + 6 * s**5)
-            self.step()
-            if i % 50 == 0:
-                self.check_holding()
-        self.wait(self.cfg.settle_time)
+        self._follow(arm, np.stack([q0, np.asarray(q_to, dtype=float)]), speed)
 
     def move_line(self, arm: str, q_to: np.ndarray) -> None:
         """:meth:`move`, with the jaw on the straight line between its two poses.
 
         The line's joint waypoints (:func:`planning.straight_line.straight_line_waypoints`,
-        1 mm apart) are followed with the quintic time scaling of :meth:`move` along the
-        path; its duration is that of the largest joint travel along the waypoints. Where the
-        line has no continuous IK branch, the motion runs in joint space (logged).
+        1 mm apart) are followed with the time scaling of :meth:`move`. Where the line has no
+        continuous IK branch, the motion runs in joint space (logged).
         """
         if not self.cfg.straight_approach:
             self.move(arm, q_to)
             return
-        q0 = self.servo[arm].q_target.copy()
-        path = straight_line_waypoints(self.cell, arm, q0, q_to)
+        path = straight_line_waypoints(self.cell, arm, self.servo[arm].q_target.copy(), q_to)
         if path is None:
             _log.warning("arm %r: no continuous IK along the straight line to %s; moving in "
                          "joint space", arm, np.round(np.asarray(q_to), 4).tolist())
             self.move(arm, q_to)
             return
+        self._follow(arm, path, None)
+
+    def _follow(self, arm: str, path: np.ndarray, speed: float | None) -> None:
+        """Servo ``arm`` through the ``(K + 1, 6)`` joint waypoints ``path``, then settle.
+
+        Quintic time scaling of the arc parameter: zero velocity and acceleration at both
+        ends; the duration gives the joint with the largest travel along the path the peak
+        speed ``speed`` (default ``joint_speed``), which is ``1.875 * travel / duration``.
+        Between waypoints the target is interpolated linearly.
+        """
+        speed = self.cfg.joint_speed if speed is None else speed
         travel = float(np.abs(np.diff(path, axis=0)).sum(axis=0).max())
-        duration = max(self.cfg.min_motion_time, 1.875 * travel / self.cfg.joint_speed)
+        duration = max(self.cfg.min_motion_time, 1.875 * travel / speed)
         n = math.ceil(duration / self.dt)
         last = len(path) - 1
         for i in range(1, n + 1):
