@@ -251,8 +251,6 @@ def finish_estimate(
         The estimate; ``diagnostics`` are computed on first access, with
         :func:`estimator.diagnose`'s numbers.
     """
-    from estimator.diagnostics import diagnose_linearised  # diagnostics imports the problem module
-
     t_start, t_prepared, t_solved = times
     obs, prior = problem.observations, problem.prior
     n = len(obs)
@@ -289,6 +287,10 @@ def finish_estimate(
     solve_time = t_done - t_prepared
 
     def diagnose() -> Any:
+        # Imported here: diagnostics imports the problem module, and an import statement on
+        # every estimate costs microseconds that only a diagnostics reader needs to pay.
+        from estimator.diagnostics import diagnose_linearised
+
         return diagnose_linearised(
             T_ref_object, obs, prior, confidence, rank_tol, problem.observability, None,
             iterations=iterations, final_cost=cost, solve_time=solve_time,

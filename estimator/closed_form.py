@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
+import functools
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Literal
 
 import numpy as np
@@ -57,6 +58,18 @@ def estimate_exact(
 _COMPILED_MAX = 8
 
 
+@functools.cache
+def _exact_evaluator() -> Callable:
+    """:func:`estimator.casadi_expressions.exact_evaluator`, importing CasADi on first use.
+
+    A function, not an import statement in :func:`_compiled_exact`: that costs microseconds on
+    every estimate even when the module is loaded.
+    """
+    from estimator.casadi_expressions import exact_evaluator
+
+    return exact_evaluator
+
+
 def _compiled_exact(
     observations: Sequence[GraspObservation],
 ) -> tuple[np.ndarray, np.ndarray] | None:
@@ -70,9 +83,7 @@ def _compiled_exact(
     n = len(observations)
     if not 3 <= n <= _COMPILED_MAX:
         return None
-    from estimator.casadi_expressions import exact_evaluator  # CasADi on first use
-
-    T, r, change = exact_evaluator(n)(observations)
+    T, r, change = _exact_evaluator()(n)(observations)
     if not change[0] < _POLAR_DONE:  # NaN too
         return None
     return T.reshape(4, 4, order="F"), r.reshape(n, 3)

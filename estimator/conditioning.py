@@ -13,6 +13,9 @@ Every function is batched over leading axes.
 
 from __future__ import annotations
 
+import functools
+from typing import Any
+
 import numpy as np
 
 __all__ = [
@@ -51,6 +54,14 @@ def scaled_condition(J: np.ndarray) -> float:
     return float(s[0] / s[-1]) if s[-1] > 0 else float("inf")
 
 
+@functools.cache
+def _lapack() -> Any:
+    """``scipy.linalg.lapack``, imported on first use (``import estimator`` does not load it)."""
+    from scipy.linalg import lapack
+
+    return lapack
+
+
 def _spd_inverse(H: np.ndarray) -> np.ndarray | None:
     """Symmetric ``inv(H)`` of one ``(k, k)`` positive-definite matrix by Cholesky, else ``None``.
 
@@ -58,8 +69,7 @@ def _spd_inverse(H: np.ndarray) -> np.ndarray | None:
     of ``np.linalg.inv`` is most of the covariance's cost, and the result is symmetric by
     construction.
     """
-    from scipy.linalg import lapack  # scipy.linalg is not imported by `import estimator`
-
+    lapack = _lapack()
     c, info = lapack.dpotrf(H, 0, 0)  # upper, not cleaned
     if info != 0:
         return None
