@@ -678,7 +678,8 @@ def plan_handover(
     if cfg.belief is not None:
         # The robust checks are about physical contact: the real gripper, not the inflated one.
         checker = RobustChecker(object_mesh, gripper, approach_distance=cfg.approach_distance,
-                                min_contact_fraction=cfg.min_contact_fraction)
+                                min_contact_fraction=cfg.min_contact_fraction,
+                                approach_margin=cfg.approach_margin)
     # The grasp order within each group is drawn once, so a second pass searches the same tree.
     shuffles = [[[g.grasps[i] for i in rng.permutation(len(g.grasps))] for g in t.groups]
                 for t in triplets]

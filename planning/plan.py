@@ -52,6 +52,12 @@ class HandoverConfig:
             only (no robust checks, no probabilities).
         min_success_probability: Plans whose success probability under ``belief`` is below
             this are not returned: :class:`UncertifiedPlanError` carries the best one instead.
+        approach_margin: Clearance, m, by which the open fingers must pass the object on each
+            approach under every belief sample that counts as a success
+            (:class:`planning.uncertainty.RobustChecker`). 0 accepts a sample whose finger
+            grazes the object; measured on the diamond L at 5 mm / 5 deg (seed 100002), the
+            model cleared a receiving finger by 0.26 mm, the executed jaw was 0.4 mm off its
+            plan, and the finger knocked the part out of the holding hand.
         min_contact_fraction: Fraction of each conformed pad's footprint that must stay on its
             planned facet for a belief sample to count as a success.
         subtree_budget: Expansions allowed below one first grasp; a hopeless subtree is left
@@ -93,6 +99,7 @@ class HandoverConfig:
     belief: PlacementBelief | None = None
     min_success_probability: float = 0.0
     min_contact_fraction: float = 0.6
+    approach_margin: float = 1e-3
     subtree_budget: int = 400
     robust_window: int = 16
     prune: bool = False
@@ -126,6 +133,8 @@ class HandoverConfig:
         if not (0.0 <= self.min_success_probability <= 1.0):
             raise ConfigError(f"min_success_probability must be in [0, 1], got "
                               f"{self.min_success_probability!r}")
+        if not (np.isfinite(self.approach_margin) and self.approach_margin >= 0):
+            raise ConfigError(f"approach_margin must be >= 0 m, got {self.approach_margin!r}")
         if not (0.0 < self.min_contact_fraction <= 1.0):
             raise ConfigError(f"min_contact_fraction must be in (0, 1], got "
                               f"{self.min_contact_fraction!r}")

@@ -187,17 +187,32 @@ class StepCheck:
 
 
 class RobustChecker:
-    """The per-object geometry of :func:`step_check`: BVH, ray caster, facet labels, boxes."""
+    """The per-object geometry of :func:`step_check`: BVH, ray caster, facet labels, boxes.
+
+    Args:
+        mesh: Watertight mesh, metres, object frame.
+        gripper: The real gripper (not a planning-inflated one: these checks are about contact).
+        approach_distance: Length of the approach the open fingers are swept over, m.
+        min_contact_fraction: See :func:`step_check`.
+        grid: Cells per side of each pad footprint's ray grid.
+        approach_margin: Clearance, m, by which the open fingers' inner faces must pass the
+            object on the approach (the check runs at the opening narrowed by twice this, never
+            below the grasp width).
+    """
 
     def __init__(self, mesh: trimesh.Trimesh, gripper: HandE, *, approach_distance: float,
-                 min_contact_fraction: float = 0.6, grid: int = 7) -> None:
+                 min_contact_fraction: float = 0.6, grid: int = 7,
+                 approach_margin: float = 0.0) -> None:
         from planning.antipodal import facet_labels, make_ray_intersector
 
         if not (0.0 < min_contact_fraction <= 1.0):
             raise ConfigError(f"min_contact_fraction must be in (0, 1], got "
                               f"{min_contact_fraction!r}")
+        if not (np.isfinite(approach_margin) and approach_margin >= 0):
+            raise ConfigError(f"approach_margin must be >= 0 m, got {approach_margin!r}")
         self.mesh, self.gripper = mesh, gripper
         self.approach_distance = float(approach_distance)
+        self.approach_margin = float(approach_margin)
         self.min_contact_fraction = float(min_contact_fraction)
         self.rays = make_ray_intersector(mesh)
         self.facet_of = facet_labels(mesh)
@@ -313,7 +328,11 @@ def step_check(checker: RobustChecker, grasp: Grasp, delta: np.ndarray, width_op
     T_cmd = G @ delta
     free = conform(delta)
     T_conf = G @ free
-    approach = checker.approach_clear(T_cmd, width_open)
+    # The open fingers' inner faces must clear the object by the margin: the executed jaw and
+    # the object in the holding hand are a few tenths of a millimetre off the model (measured
+    # on the diamond L: 0.4 mm of jaw tracking, 0.2 mm of object motion in the holding hand).
+    approach = checker.approach_clear(
+        T_cmd, max(grasp.width, width_open - 2.0 * checker.approach_margin))
     pads = checker.pads_on_faces(grasp, T_conf)
     clear = np.ones(len(delta), dtype=bool)
     if holder is not None:

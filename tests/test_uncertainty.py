@@ -12,6 +12,7 @@ from planning import HandE, group_by_axis, l_bar, plan_grasps, rank_triplets
 from planning.dual_arm import DualArmCell
 from planning.errors import ConfigError, UncertifiedPlanError
 from planning.handover import plan_handover
+from planning.plan import HandoverConfig
 from planning.types import Grasp
 from planning.uncertainty import (
     PlacementBelief,
@@ -99,6 +100,23 @@ def test_a_placement_beyond_the_opening_margin_is_caught_before_the_fingers_land
                               np.eye(4), g.T_object_grasp), 0.037).ok[0])
     # The slide across the jaw is pinned: nothing of it is left after conformance.
     np.testing.assert_allclose(narrow.free[:, 1, 3], 0.0, atol=1e-15)
+
+
+def test_the_approach_margin_rejects_a_finger_that_would_graze_the_object():
+    g = _top_grasp()
+    # 37 mm opening around the 25 mm bar: 6 mm per side; slides of 5.5 and 4.5 mm across it.
+    shifts = placement_error(np.array([[0.0055, 0.0, 0.0], [0.0045, 0.0, 0.0]]))
+    delta = propagate(kernels.inverse(shifts), np.eye(4), g.T_object_grasp)
+    bare = RobustChecker(l_bar(), HandE(), approach_distance=0.06)
+    margin = RobustChecker(l_bar(), HandE(), approach_distance=0.06, approach_margin=1e-3)
+    assert step_check(bare, g, delta, 0.037).approach_clear.tolist() == [True, True]
+    # 0.5 mm of clearance is under the 1 mm margin; 1.5 mm is over it.
+    assert step_check(margin, g, delta, 0.037).approach_clear.tolist() == [False, True]
+    for bad in (-1e-3, math.nan):
+        with pytest.raises(ConfigError, match="approach_margin"):
+            RobustChecker(l_bar(), HandE(), approach_distance=0.06, approach_margin=bad)
+    with pytest.raises(ConfigError, match="approach_margin"):
+        HandoverConfig(approach_margin=-1e-3)
 
 
 def test_pads_off_their_faces_fail_the_contact_fraction(checker):
