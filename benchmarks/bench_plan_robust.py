@@ -28,13 +28,18 @@ from planning.errors import PlanningError, UncertifiedPlanError
 from planning.parts import resolve_part
 from planning.uncertainty import PlacementBelief
 from sim.mujoco.episode_setup import plan_episode
+from sim.mujoco.episode_types import EpisodeConfig
 
 
 def run(obj: str, seeds: range, belief: PlacementBelief | None, cell: DualArmCell, *,
         prune: bool = False) -> dict:
     part = resolve_part(obj)
     mesh = part.mesh
-    kw = ({"belief": belief, "pick_clearance": 0.0125} if belief is not None else {})
+    # The belief levels plan exactly as run_episode does (EpisodeConfig.plan_options); the
+    # baseline with the planner's own defaults and no belief.
+    kw = (EpisodeConfig(placement_sigma_position=belief.sigma_position,
+                        placement_sigma_yaw=belief.sigma_yaw).plan_options()
+          if belief is not None else {})
     if prune:
         kw["prune"] = True
     kw["T_table_object"] = part.T_table_object

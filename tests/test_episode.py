@@ -12,7 +12,8 @@ import estimator
 from estimator import se3
 from planning.dual_arm import DualArmCell
 from planning.objects import l_bar
-from sim.mujoco.episode import Outcome, plan_episode, run_episode
+from sim.mujoco.episode import EpisodeConfig, Outcome, plan_episode, run_episode
+from sim.mujoco.episode_setup import part_of
 
 SEED = 1
 # A shorter episode than the default: faster joints, shorter settling.
@@ -190,3 +191,15 @@ def test_robust_plan_at_the_default_placement_carries_probabilities(plan):
     assert r.plan.belief.sigma_position == 0.002 and len(r.plan.step_probabilities) == 3
     assert 0.0 < r.plan.success_probability <= 1.0 and len(r.plan.certificate) == 3
     assert plan[0].step_probabilities is None  # the nominal planner reports none
+    # The pick opens by approach_opening per side, each receiving hand by handover_opening.
+    cfg, stroke = EpisodeConfig(**FAST), DualArmCell().gripper.stroke
+    openings = [cfg.approach_opening, cfg.handover_opening, cfg.handover_opening]
+    for step, extra in zip(r.plan.steps, openings, strict=True):
+        assert step.width_open == pytest.approx(min(stroke, step.grasp.width + 2 * extra))
+    # A caller that plans first with the configuration's options gets the episode's plan.
+    part = part_of("l_bar")
+    again, _ = plan_episode(part.mesh, DualArmCell(), np.random.default_rng(SEED),
+                            T_table_object=part.T_table_object, **cfg.plan_options())
+    assert [s.grasp.T_object_grasp.tolist() for s in again.steps] == [
+        s.grasp.T_object_grasp.tolist() for s in r.plan.steps]
+    np.testing.assert_array_equal(again.steps[2].q_grasp, r.plan.steps[2].q_grasp)

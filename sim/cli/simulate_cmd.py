@@ -75,10 +75,14 @@ def run(args: argparse.Namespace, out: IO[str]) -> int:
     cell = DualArmCell()
     # Planned here, not inside the episode, so that a part that cannot be done is a named
     # error (exit 2) with the planner's counts rather than an episode outcome.
+    # The episode's own planning options (belief, openings, samples), so that the plan is the
+    # one run_episode would make.
+    config = {"admittance": not args.position_control,
+              "planning_clearance": args.clearance_mm * 1e-3, "contact": contact}
     try:
         plan = plan_episode(part.mesh, cell, np.random.default_rng(args.seed),
-                            clearance=args.clearance_mm * 1e-3,
-                            T_table_object=part.T_table_object)
+                            T_table_object=part.T_table_object,
+                            **EpisodeConfig(**config).plan_options())
     except NoHandoverPlanError as exc:
         raise with_suggestion(exc, f"try another resting face (--rest 1, 2, ...), another "
                               f"--seed, or a smaller --clearance-mm (now {args.clearance_mm:g})"
@@ -90,9 +94,7 @@ def run(args: argparse.Namespace, out: IO[str]) -> int:
             raise OSError("--video needs an offscreen GL back end: install libegl1 and "
                           "libgl1-mesa-dri (or libosmesa6 with MUJOCO_GL=osmesa)")
         recorder = FrameRecorder(fps=25, width=640, height=480)
-    result = run_episode(part, seed=args.seed, cell=cell, plan=plan,
-                         admittance=not args.position_control, on_step=recorder,
-                         planning_clearance=args.clearance_mm * 1e-3, contact=contact)
+    result = run_episode(part, seed=args.seed, cell=cell, plan=plan, on_step=recorder, **config)
     files = []
     if recorder is not None:
         recorder.close()

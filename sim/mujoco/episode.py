@@ -365,16 +365,9 @@ def run_episode(
     rng = np.random.default_rng(seed)
     T_err = placement_error(rng, cfg.placement_sigma_position, cfg.placement_sigma_yaw)
     if plan is None:
-        robust = ({"belief": cfg.planner_belief(),
-                   "min_success_probability": cfg.min_plan_probability}
-                  if cfg.robust_planning else {})
         try:
             plan = plan_episode(mesh, cell, np.random.default_rng(seed),
-                                samples=cfg.planner_samples,
-                                more_samples=cfg.planner_more_samples,
-                                clearance=cfg.planning_clearance,
-                                T_table_object=part.T_table_object,
-                                pick_clearance=cfg.approach_opening, **robust)
+                                T_table_object=part.T_table_object, **cfg.plan_options())
         except UncertifiedPlanError as exc:
             T = exc.best.T_world_object_table
             return EpisodeResult(Outcome.UNCERTIFIED, str(exc), [], None, {}, [], np.zeros(2),

@@ -74,7 +74,11 @@ class EpisodeConfig:
         carry_speed: Peak joint speed while arm b carries the object to the pose of grasp 3,
             rad/s. Slower than ``joint_speed``: hand b's pads hold a part they have just
             conformed to, and with pad friction 0.5 the user's 40 x 30 x 20 mm box slid
-            3.3-3.4 mm in them at 1.5 rad/s (docs/objects.md).
+            3.3-3.4 mm in them at 1.5 rad/s (docs/objects.md). The creep grows with the
+            carry's accelerations, not with its duration: on the diamond L at 5 mm / 5 deg
+            (seed 100001) the part moved 0.149 mm in hand b at 0.5 rad/s, 0.040 mm at
+            0.15 rad/s, whatever the grip force (40 or 80 N) or the solver's no-slip
+            iterations (2 or 10); 0.25 rad/s keeps it under the pads' 0.25 mm slide check.
         fourth_carry_speed: Peak joint speed while arm a carries the object to the pose of
             grasp 4 (four-grasp calibration sequences), rad/s. A calibration takes that hold as
             rigid. Measured on the L bar (docs/error_model.md, seeds 7800-7809): the object
@@ -121,9 +125,14 @@ class EpisodeConfig:
             episode ends ``UNCERTIFIED`` before any motion.
         approach_opening: Extra finger opening per side beyond the grasp width on the
             approach of grasp 1 (the pick), m (capped by the stroke): the margin the placement
-            error must stay within. The handovers keep the planner's 6 mm: after grasp 1 only
-            the slide and spin it cannot pin remain, and a wider receiving hand collides with
-            the holding one far more often.
+            error must stay within.
+        handover_opening: The same for the receiving hand of each handover, m. After grasp 1
+            only the slide and spin it cannot pin remain, but at 5 mm / 5 deg they reach 6 mm
+            along the receiving jaw's axis: at the planner's former 6 mm per side a receiving
+            finger grazed the part and knocked it out of the holding hand (diamond L, seeds
+            100002, 100013, 100022 and 100041 of 100000-100049: DROPPED or NO_CONTACT at 6 mm,
+            SUCCESS at 9 mm). Wider still, the receiving hand collides with the holding one
+            more often and fewer plans exist.
         ik_tolerance: Largest joint-space-solver miss that still counts as reached, m and rad
             (norm of ``log6``): a plan configuration whose FK misses its planned jaw pose, or an
             admittance target the damped least squares cannot follow, ends the episode with
@@ -152,7 +161,7 @@ class EpisodeConfig:
     grip_force: float = 40.0
     finger_speed: float = 0.05
     joint_speed: float = 1.5
-    carry_speed: float = 0.5
+    carry_speed: float = 0.25
     fourth_carry_speed: float = 0.1
     straight_approach: bool = True
     min_motion_time: float = 0.3
@@ -177,6 +186,7 @@ class EpisodeConfig:
     plan_belief_samples: int = 32
     min_plan_probability: float = 0.0
     approach_opening: float = 0.0125
+    handover_opening: float = 0.009
     ik_tolerance: float = 1e-4
     check_width_tolerance: float = 5e-5
     check_slide_tolerance: float = 2.5e-4
@@ -210,6 +220,19 @@ class EpisodeConfig:
         if not all(n > 0 for n in self.planner_more_samples):
             raise SimConfigError(f"EpisodeConfig.planner_more_samples must all be > 0, got "
                                  f"{self.planner_more_samples!r}")
+
+    def plan_options(self) -> dict[str, object]:
+        """The keyword arguments of :func:`sim.mujoco.episode_setup.plan_episode` it plans with.
+
+        What :func:`sim.mujoco.episode.run_episode` passes, for a caller that plans first (the
+        CLI, the benchmarks) and must get the same plan.
+        """
+        robust = ({"belief": self.planner_belief(),
+                   "min_success_probability": self.min_plan_probability}
+                  if self.robust_planning else {})
+        return {"samples": self.planner_samples, "more_samples": self.planner_more_samples,
+                "clearance": self.planning_clearance, "pick_clearance": self.approach_opening,
+                "finger_clearance": self.handover_opening, **robust}
 
     def planner_belief(self) -> PlacementBelief:
         """The :class:`planning.uncertainty.PlacementBelief` the planner checks against."""
