@@ -74,11 +74,13 @@ class EpisodeConfig:
         carry_speed: Peak joint speed while arm b carries the object to the pose of grasp 3,
             rad/s. Slower than ``joint_speed``: hand b's pads hold a part they have just
             conformed to, and with pad friction 0.5 the user's 40 x 30 x 20 mm box slid
-            3.3-3.4 mm in them at 1.5 rad/s (docs/objects.md). The creep grows with the
-            carry's accelerations, not with its duration: on the diamond L at 5 mm / 5 deg
-            (seed 100001) the part moved 0.149 mm in hand b at 0.5 rad/s, 0.040 mm at
-            0.15 rad/s, whatever the grip force (40 or 80 N) or the solver's no-slip
-            iterations (2 or 10); 0.25 rad/s keeps it under the pads' 0.25 mm slide check.
+            3.3-3.4 mm in them at 1.5 rad/s (docs/objects.md). The creep grows about in
+            proportion to the carry's speed, not its duration: on the diamond L at 5 mm / 5 deg
+            (seed 400004) the part moved 0.398 mm in hand b at 0.5 rad/s, 0.204 mm at 0.25 and
+            0.083 mm at 0.1, whatever the grip force (40 or 80 N), the solver's no-slip
+            iterations (2 or 10), ``impratio`` (10 or 100) or the time step (1 or 0.5 ms);
+            0.1 rad/s keeps it under the pads' 0.25 mm slide check, as for
+            ``fourth_carry_speed``.
         fourth_carry_speed: Peak joint speed while arm a carries the object to the pose of
             grasp 4 (four-grasp calibration sequences), rad/s. A calibration takes that hold as
             rigid. Measured on the L bar (docs/error_model.md, seeds 7800-7809): the object
@@ -161,7 +163,7 @@ class EpisodeConfig:
     grip_force: float = 40.0
     finger_speed: float = 0.05
     joint_speed: float = 1.5
-    carry_speed: float = 0.25
+    carry_speed: float = 0.1
     fourth_carry_speed: float = 0.1
     straight_approach: bool = True
     min_motion_time: float = 0.3
