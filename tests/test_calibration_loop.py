@@ -132,7 +132,8 @@ def _result(outcome, slide, holders=(None, "a", "b", "a")):
     T = np.eye(4)
     grasps = [GraspRecord("b" if h == "a" else "a", "admittance", T, T, T, T, np.zeros(1),
                           np.zeros((1, 6)), 0.02, np.zeros(2), True, holder=h) for h in holders]
-    checks = EpisodeChecks(np.zeros(len(holders)), np.asarray(slide, dtype=float), None, "")
+    checks = EpisodeChecks(np.zeros(len(holders)), np.asarray(slide, dtype=float),
+                           np.zeros(len(holders)), None, "")
     return EpisodeResult(outcome, "", [], T, {}, grasps, np.zeros(2), T, T, None, checks=checks)
 
 

@@ -50,3 +50,17 @@ def test_a_slide_in_the_holding_hand_between_readings_ends_slipped():
     assert r.outcome is Outcome.SLIPPED and "sensed" in r.message
     assert r.checks.holder_slide[2] > 2.5e-4 and np.all(np.abs(r.checks.width_error) < 1e-4)
     assert 0.5e-3 < r.slip[0] < 1e-3  # MuJoCo's truth: moved, below the 1 mm truth threshold
+
+
+def test_a_turn_in_the_holding_hand_the_slide_sensor_misses_ends_slipped():
+    # Diamond L, seed 500014, 5 mm / 5 deg (2026-12-23): hand a's closing of grasp 3 turned the
+    # part 0.38 deg in hand b's pads about the contact centre. The mean slide at the contacts
+    # stayed at 0.04 mm, the episode ended SUCCESS and the estimate was 0.69 mm / 0.19 deg off.
+    r = run_episode("diamond_l", 500014, placement_sigma_position=0.005,
+                    placement_sigma_yaw=math.radians(5))
+    assert r.outcome is Outcome.SLIPPED and "turning" in r.message, r.message
+    assert r.checks.holder_slide[2] < 2.5e-4  # the slide sensor alone passes it
+    # The sensor reads what MuJoCo's truth says the part did in hand b during that closing.
+    truth = r.grasps[2].holder_disturbance[1]
+    assert truth > math.radians(0.3)
+    assert abs(r.checks.holder_turn[2] - truth) < 0.05 * truth

@@ -17,10 +17,11 @@ estimate's residuals because three grasps leave no redundancy in position:
   between the readings, is what a tactile slip sensor measures (:class:`PadSlideMonitor`, the
   simulated sensor; it reads contact velocities, never the object's pose).
 
-:func:`check_episode` compares both with their tolerances
-(:class:`sim.mujoco.episode_types.EpisodeConfig` ``check_width_tolerance`` and
-``check_slide_tolerance``) and :func:`sim.mujoco.episode.run_episode` ends the episode ``OFF_FACE``
-or ``SLIPPED`` instead of ``SUCCESS``.
+:func:`check_episode` compares them with their tolerances
+(:class:`sim.mujoco.episode_types.EpisodeConfig` ``check_width_tolerance``,
+``check_slide_tolerance`` and ``check_turn_tolerance``) and
+:func:`sim.mujoco.episode.run_episode` ends the episode ``OFF_FACE`` or ``SLIPPED`` instead of
+``SUCCESS``.
 """
 
 from __future__ import annotations
@@ -45,7 +46,9 @@ class PadSlideMonitor:
     ``every`` steps it takes, per arm, the mean over that arm's pad contacts with the object of
     the tangential velocity of the object relative to the pad at the contact point, and
     integrates it over time in the hand's frame: ``slide(arm, t0, t1)`` is the net slide
-    between two times.
+    between two times. While the pads touch the object it also integrates the object's angular
+    velocity relative to the hand, in the hand's frame: ``turn(arm, t0, t1)`` is the net
+    rotational slip (small angles add as vectors).
 
     Args:
         arms: The arm prefixes (the scene of :func:`sim.mujoco.scene.cell_xml`: arms ``a_``,
@@ -60,6 +63,7 @@ class PadSlideMonitor:
         self._vel = np.zeros(6)
         self.times: list[float] = [0.0]
         self.cumulative = {a: [np.zeros(3)] for a in self.arms}
+        self.cumulative_turn = {a: [np.zeros(3)] for a in self.arms}
         self.object_body = -1
 
     def _setup(self, model: mujoco.MjModel) -> None:
@@ -86,6 +90,7 @@ class PadSlideMonitor:
         if self._steps % self.every:
             return
         slides: dict[str, list[np.ndarray]] = {a: [] for a in self.arms}
+        pad_of: dict[str, int] = {}
         for c in data.contact[: data.ncon]:
             g1, g2 = int(c.geom1), int(c.geom2)
             b1, b2 = int(model.geom_bodyid[g1]), int(model.geom_bodyid[g2])
@@ -93,6 +98,7 @@ class PadSlideMonitor:
             if pad is None or pad not in self.pad_body:
                 continue
             arm = self.arm_of[pad]
+            pad_of[arm] = pad
             p = np.asarray(c.pos)
             v = (self._point_velocity(model, data, self.object_body, p)
                  - self._point_velocity(model, data, self.pad_body[pad], p))
@@ -106,10 +112,28 @@ class PadSlideMonitor:
         for a in self.arms:
             step = np.mean(slides[a], axis=0) * dt if slides[a] else np.zeros(3)
             self.cumulative[a].append(self.cumulative[a][-1] + step)
+            turn = np.zeros(3)
+            if a in pad_of:
+                # The fingers only translate in the hand: a pad turns with the hand.
+                mujoco.mj_objectVelocity(model, data, mujoco.mjtObj.mjOBJ_XBODY,
+                                         self.object_body, self._vel, 0)
+                w_object = self._vel[:3].copy()
+                mujoco.mj_objectVelocity(model, data, mujoco.mjtObj.mjOBJ_XBODY,
+                                         self.pad_body[pad_of[a]], self._vel, 0)
+                R = data.xmat[self.frame_body[a]].reshape(3, 3)
+                turn = R.T @ (w_object - self._vel[:3]) * dt
+            self.cumulative_turn[a].append(self.cumulative_turn[a][-1] + turn)
 
     def slide(self, arm: str, t0: float, t1: float) -> float:
         """Sliding distance of the object along ``arm``'s pads between ``t0`` and ``t1``, m."""
-        c = np.asarray(self.cumulative[arm])
+        return self._net(self.cumulative[arm], t0, t1)
+
+    def turn(self, arm: str, t0: float, t1: float) -> float:
+        """Rotational slip of the object in ``arm``'s pads between ``t0`` and ``t1``, rad."""
+        return self._net(self.cumulative_turn[arm], t0, t1)
+
+    def _net(self, cumulative: list[np.ndarray], t0: float, t1: float) -> float:
+        c = np.asarray(cumulative)
         t = np.asarray(self.times)
         d = [np.interp(t1, t, c[:, i]) - np.interp(t0, t, c[:, i]) for i in range(3)]
         return float(np.linalg.norm(d))
@@ -139,6 +163,8 @@ class EpisodeChecks:
         holder_slide: ``(N,)`` per grasp, the object's slide along the holding hand's pads
             between the previous reading and this grasp's reading, m (0 for grasp 1: the
             reference is taken at grasp 2 and the chain runs through the holder from there).
+        holder_turn: ``(N,)`` the same for the object's rotational slip in the holding hand's
+            pads, rad.
         outcome: ``None`` if every check passed, else ``Outcome.OFF_FACE`` or
             ``Outcome.SLIPPED``.
         message: Why, in words ("" if passed).
@@ -146,6 +172,7 @@ class EpisodeChecks:
 
     width_error: np.ndarray
     holder_slide: np.ndarray
+    holder_turn: np.ndarray
     outcome: Outcome | None
     message: str
 
@@ -164,7 +191,8 @@ def check_episode(records: Sequence[GraspRecord], plan: RegraspPlan,
         plan: The executed plan (planned widths).
         monitor: The pad slide sensor that ran through the episode, or ``None`` (no slide
             check).
-        cfg: Tolerances ``check_width_tolerance`` and ``check_slide_tolerance``.
+        cfg: Tolerances ``check_width_tolerance``, ``check_slide_tolerance`` and
+            ``check_turn_tolerance``.
     """
     n = len(records)
     # Each grasp's width when its reading is used: grasp 1 at t2 (the reference is taken
@@ -177,27 +205,35 @@ def check_episode(records: Sequence[GraspRecord], plan: RegraspPlan,
         if k + 1 < n and records[k + 1].holder_width is not None:
             used.append(records[k + 1].holder_width)
         width[k] = max((w - planned for w in used), key=abs, default=0.0)
-    slide = np.zeros(n)
+    slide, turn = np.zeros(n), np.zeros(n)
     if monitor is not None:
         # Readings 2 and 3 are chained through the holder from grasp 2's reading on.
         for k in range(2, n):
             holder = records[k].holder
             if holder is not None:
-                slide[k] = monitor.slide(holder, reading_time(records[k - 1], cfg),
-                                         reading_time(records[k], cfg))
+                t0, t1 = reading_time(records[k - 1], cfg), reading_time(records[k], cfg)
+                slide[k] = monitor.slide(holder, t0, t1)
+                turn[k] = monitor.turn(holder, t0, t1)
     off = np.flatnonzero(np.abs(width) > cfg.check_width_tolerance)
     if len(off):
         k = int(off[0])
         planned = plan.steps[k].grasp.width
-        return EpisodeChecks(width, slide, Outcome.OFF_FACE,
+        return EpisodeChecks(width, slide, turn, Outcome.OFF_FACE,
                              f"grasp {k + 1} held the object at {(planned + width[k]) * 1e3:.2f} "
                              f"mm, planned {planned * 1e3:.2f} mm: its pads are not flat on the "
                              f"planned faces (an edge or another face)")
     slid = np.flatnonzero(slide > cfg.check_slide_tolerance)
     if len(slid):
         k = int(slid[0])
-        return EpisodeChecks(width, slide, Outcome.SLIPPED,
+        return EpisodeChecks(width, slide, turn, Outcome.SLIPPED,
                              f"the pads of arm {records[k].holder!r} sensed the object sliding "
                              f"{slide[k] * 1e3:.3f} mm between the readings of grasps {k} and "
                              f"{k + 1}")
-    return EpisodeChecks(width, slide, None, "")
+    turned = np.flatnonzero(turn > cfg.check_turn_tolerance)
+    if len(turned):
+        k = int(turned[0])
+        return EpisodeChecks(width, slide, turn, Outcome.SLIPPED,
+                             f"the pads of arm {records[k].holder!r} sensed the object turning "
+                             f"{np.degrees(turn[k]):.3f} deg between the readings of grasps {k} "
+                             f"and {k + 1}")
+    return EpisodeChecks(width, slide, turn, None, "")

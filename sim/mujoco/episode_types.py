@@ -148,6 +148,12 @@ class EpisodeConfig:
             between two chained readings (the simulated tactile sensor,
             :class:`sim.mujoco.episode_checks.PadSlideMonitor`), m; beyond it the episode ends
             ``SLIPPED``.
+        check_turn_tolerance: Largest net rotational slip of the object in the holding hand's
+            pads between two chained readings (the same sensor), rad; beyond it the episode
+            ends ``SLIPPED``. Measured on the diamond L (5 mm / 5 deg): the part turns
+            0.005-0.04 deg in a holding hand in good episodes (MuJoCo's truth), and the
+            0.38 deg of seed 500014 put the estimate 0.69 mm off; 0.1 deg is about 0.09 mm at
+            the 50 mm from a grasp to the part's far end.
     """
 
     placement_sigma_position: float = 0.002
@@ -192,6 +198,7 @@ class EpisodeConfig:
     ik_tolerance: float = 1e-4
     check_width_tolerance: float = 5e-5
     check_slide_tolerance: float = 2.5e-4
+    check_turn_tolerance: float = math.radians(0.1)
 
     def __post_init__(self) -> None:
         # Types first (ints become floats where floats are declared), so that every range
