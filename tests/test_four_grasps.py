@@ -129,7 +129,7 @@ def test_every_carry_of_a_held_object_after_a_handover_is_a_slow_carry(along_axe
     assert carries <= set(SLOW_CARRIES), carries - set(SLOW_CARRIES)
     cfg = EpisodeConfig()
     assert {k: getattr(cfg, f) for k, f in SLOW_CARRIES.items()} == {
-        "b: carry to handover 3": 0.5, "a: carry to handover 4": 0.1}
+        "b: carry to handover 3": 0.1, "a: carry to handover 4": 0.1}
     assert max(cfg.carry_speed, cfg.fourth_carry_speed) < cfg.joint_speed
 
 

@@ -90,7 +90,7 @@ def test_simulate_mesh_runs_mujoco_on_the_users_part(capsys, box_stl, tmp_path):
             assert est["error"]["position_m"] < 2e-3
         log = json.loads((tmp_path / "log.json").read_text())
         assert log["metadata"]["object"] == str(box_stl)
-        assert np.allclose(np.array(log["T_ref_object_true"]), T_true)
+        assert np.allclose(np.array(log["truth"]["T_ref_object"]), T_true)
 
 
 def test_robustness_mesh_studies_the_users_part(capsys, box_stl, tmp_path):
