@@ -60,7 +60,6 @@ class PadSlideMonitor:
         self.arms = tuple(arms)
         self.every = every
         self._steps = 0
-        self._vel = np.zeros(6)
         self.times: list[float] = [0.0]
         self.cumulative = {a: [np.zeros(3)] for a in self.arms}
         self.cumulative_turn = {a: [np.zeros(3)] for a in self.arms}
@@ -78,9 +77,19 @@ class PadSlideMonitor:
                 self.arm_of[int(g)] = a
             self.frame_body[a] = int(model.body_parentid[model.geom_bodyid[pads[0]]])
 
-    def _point_velocity(self, model, data, body: int, p: np.ndarray) -> np.ndarray:
-        mujoco.mj_objectVelocity(model, data, mujoco.mjtObj.mjOBJ_XBODY, body, self._vel, 0)
-        return self._vel[3:] + np.cross(self._vel[:3], p - data.xpos[body])
+    @staticmethod
+    def _velocity(model, data, body: int, sample: dict[int, np.ndarray]) -> np.ndarray:
+        """``(6,)`` ``[omega, v]`` of ``body`` (world frame, at its origin), once per sample."""
+        vel = sample.get(body)
+        if vel is None:
+            vel = sample[body] = np.zeros(6)
+            mujoco.mj_objectVelocity(model, data, mujoco.mjtObj.mjOBJ_XBODY, body, vel, 0)
+        return vel
+
+    def _point_velocity(self, model, data, body: int, p: np.ndarray,
+                        sample: dict[int, np.ndarray]) -> np.ndarray:
+        vel = self._velocity(model, data, body, sample)
+        return vel[3:] + np.cross(vel[:3], p - data.xpos[body])
 
     def __call__(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
         """Sample the pads' contacts after a physics step (every ``every``-th call)."""
@@ -91,6 +100,7 @@ class PadSlideMonitor:
             return
         slides: dict[str, list[np.ndarray]] = {a: [] for a in self.arms}
         pad_of: dict[str, int] = {}
+        sample: dict[int, np.ndarray] = {}  # each body's velocity at this sample
         for c in data.contact[: data.ncon]:
             g1, g2 = int(c.geom1), int(c.geom2)
             b1, b2 = int(model.geom_bodyid[g1]), int(model.geom_bodyid[g2])
@@ -100,8 +110,8 @@ class PadSlideMonitor:
             arm = self.arm_of[pad]
             pad_of[arm] = pad
             p = np.asarray(c.pos)
-            v = (self._point_velocity(model, data, self.object_body, p)
-                 - self._point_velocity(model, data, self.pad_body[pad], p))
+            v = (self._point_velocity(model, data, self.object_body, p, sample)
+                 - self._point_velocity(model, data, self.pad_body[pad], p, sample))
             n = np.asarray(c.frame[:3])
             # In the hand's frame (both fingers only translate in it): the net slide survives
             # the hand's own motion and back-and-forth vibration cancels.
@@ -115,13 +125,10 @@ class PadSlideMonitor:
             turn = np.zeros(3)
             if a in pad_of:
                 # The fingers only translate in the hand: a pad turns with the hand.
-                mujoco.mj_objectVelocity(model, data, mujoco.mjtObj.mjOBJ_XBODY,
-                                         self.object_body, self._vel, 0)
-                w_object = self._vel[:3].copy()
-                mujoco.mj_objectVelocity(model, data, mujoco.mjtObj.mjOBJ_XBODY,
-                                         self.pad_body[pad_of[a]], self._vel, 0)
+                w = (self._velocity(model, data, self.object_body, sample)[:3]
+                     - self._velocity(model, data, self.pad_body[pad_of[a]], sample)[:3])
                 R = data.xmat[self.frame_body[a]].reshape(3, 3)
-                turn = R.T @ (w_object - self._vel[:3]) * dt
+                turn = R.T @ w * dt
             self.cumulative_turn[a].append(self.cumulative_turn[a][-1] + turn)
 
     def slide(self, arm: str, t0: float, t1: float) -> float:
@@ -222,18 +229,14 @@ def check_episode(records: Sequence[GraspRecord], plan: RegraspPlan,
                              f"grasp {k + 1} held the object at {(planned + width[k]) * 1e3:.2f} "
                              f"mm, planned {planned * 1e3:.2f} mm: its pads are not flat on the "
                              f"planned faces (an edge or another face)")
-    slid = np.flatnonzero(slide > cfg.check_slide_tolerance)
-    if len(slid):
-        k = int(slid[0])
-        return EpisodeChecks(width, slide, turn, Outcome.SLIPPED,
-                             f"the pads of arm {records[k].holder!r} sensed the object sliding "
-                             f"{slide[k] * 1e3:.3f} mm between the readings of grasps {k} and "
-                             f"{k + 1}")
-    turned = np.flatnonzero(turn > cfg.check_turn_tolerance)
-    if len(turned):
-        k = int(turned[0])
-        return EpisodeChecks(width, slide, turn, Outcome.SLIPPED,
-                             f"the pads of arm {records[k].holder!r} sensed the object turning "
-                             f"{np.degrees(turn[k]):.3f} deg between the readings of grasps {k} "
-                             f"and {k + 1}")
+    sensed = ((slide, cfg.check_slide_tolerance, lambda x: f"sliding {x * 1e3:.3f} mm"),
+              (turn, cfg.check_turn_tolerance, lambda x: f"turning {np.degrees(x):.3f} deg"))
+    for values, tolerance, what in sensed:
+        over = np.flatnonzero(values > tolerance)
+        if len(over):
+            k = int(over[0])
+            return EpisodeChecks(width, slide, turn, Outcome.SLIPPED,
+                                 f"the pads of arm {records[k].holder!r} sensed the object "
+                                 f"{what(values[k])} between the readings of grasps {k} and "
+                                 f"{k + 1}")
     return EpisodeChecks(width, slide, turn, None, "")
