@@ -65,26 +65,20 @@ def _lapack() -> Any:
 def _spd_inverse(H: np.ndarray) -> np.ndarray | None:
     """Symmetric ``inv(H)`` of one ``(k, k)`` positive-definite matrix by Cholesky, else ``None``.
 
-    LAPACK's ``potrf``/``potri`` directly: for the 6 x 6 of a single estimate the call overhead
-    of ``np.linalg.inv`` is most of the covariance's cost, and the result is symmetric by
-    construction.
+    LAPACK directly: for the 6 x 6 of a single estimate the call overhead of ``np.linalg.inv``
+    is most of the covariance's cost. With ``H = U^T U`` (``potrf``, the lower triangle zeroed)
+    and ``V = inv(U)`` (``trtri``, upper triangular), ``inv(H) = V V^T``: one product, whose
+    entries ``(i, j)`` and ``(j, i)`` are the same dot product, so it is symmetric as computed
+    (tested) without the triangle copy that ``potri`` needs.
     """
     lapack = _lapack()
-    c, info = lapack.dpotrf(H, 0, 0)  # upper, not cleaned
+    U, info = lapack.dpotrf(H, 0, 1)  # upper, the other triangle zeroed
     if info != 0:
         return None
-    inv_upper, info = lapack.dpotri(c, lower=False)
+    V, info = lapack.dtrtri(U, 0)
     if info != 0:
         return None
-    lower = _LOWER.get(len(H))
-    if lower is None:
-        lower = _LOWER[len(H)] = np.tril_indices(len(H), -1)
-    inv_upper[lower] = inv_upper.T[lower]
-    return inv_upper
-
-
-#: ``np.tril_indices(k, -1)`` by ``k``: building them costs more than the inverse.
-_LOWER: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+    return V @ V.T
 
 
 def scaled_covariance(J: np.ndarray, *, normal_equations: bool = False) -> np.ndarray:

@@ -180,6 +180,13 @@ class PreparedProblem:
         return self._observability[0]
 
 
+#: Option values (``rank_tol, min_angle_deg, confidence, max_iterations``, exactly ``float``
+#: and ``int``) that passed :func:`prepare`'s range checks: a set seen before skips them. Values
+#: of other types are checked on every call.
+_PASSED_OPTIONS: set[tuple[float, float, float, int]] = set()
+_PASSED_OPTIONS_MAX = 256
+
+
 def prepare(
     observations: object,
     *,
@@ -205,10 +212,15 @@ def prepare(
         InvalidPoseError: If ``initial`` is not a rigid transform.
         InvalidOptionError: If a numeric option is out of range.
     """
-    check_number("rank_tol", rank_tol, low=0.0, high=1.0)
-    check_number("min_angle_deg", min_angle_deg, low=0.0, high=90.0)
-    check_number("confidence", confidence, low=0.0, high=1.0)
-    check_number("max_iterations", max_iterations, low=1, integer=True, low_open=False)
+    options = (rank_tol, min_angle_deg, confidence, max_iterations)
+    if not (type(rank_tol) is type(min_angle_deg) is type(confidence) is float
+            and type(max_iterations) is int and options in _PASSED_OPTIONS):
+        check_number("rank_tol", rank_tol, low=0.0, high=1.0)
+        check_number("min_angle_deg", min_angle_deg, low=0.0, high=90.0)
+        check_number("confidence", confidence, low=0.0, high=1.0)
+        check_number("max_iterations", max_iterations, low=1, integer=True, low_open=False)
+        if len(_PASSED_OPTIONS) < _PASSED_OPTIONS_MAX:
+            _PASSED_OPTIONS.add(options)
     obs = check_observations(observations)
     pr = parse_prior(prior)
     require_grasp_count(obs, pr)
