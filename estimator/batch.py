@@ -24,8 +24,7 @@ import numpy as np
 from estimator import kernels
 from estimator.conditioning import scaled_covariance, scaled_gauss_newton_step
 from estimator.errors import InvalidObservationError, InvalidOptionError, check_number
-from estimator.geometry import MIN_AXIS_ANGLE_DEG, check_spanning, check_trials
-from estimator.grasp_stack import grasp_stack
+from estimator.geometry import MIN_AXIS_ANGLE_DEG, CheckedTrials, check_spanning
 from estimator.types import DEFAULT_SIGMA_ROTATION, DEFAULT_SIGMA_TRANSLATION, GraspObservation
 
 __all__ = ["BatchEstimate", "estimate_batch", "estimate_batch_arrays"]
@@ -64,32 +63,34 @@ def _stack(
     if len(trials) == 0:
         raise InvalidObservationError("estimate_batch needs at least one trial")
     # Every trial through the single-trial checks: sigma ranges, unit plausibility and turned
-    # jaw readings (estimator.symmetry) must be what the single-trial methods see.
-    obs = check_trials(trials)
-    n = len(obs[0])
-    bad = [i for i, t in enumerate(obs) if len(t) != n]
-    if bad:
+    # jaw readings (estimator.symmetry) must be what the single-trial methods see. The checks
+    # stack the measured poses per plan (estimator.geometry.CheckedTrials).
+    checked = CheckedTrials.of(trials)
+    sizes = {plan.n for plan, *_ in checked.groups}
+    if len(sizes) > 1:
+        n = checked.groups[0][0].n
+        counts = [(b, plan.n) for plan, index, *_ in checked.groups for b in index
+                  if plan.n != n]
+        counts.sort()
         raise InvalidObservationError(
             f"every trial of a batch needs the same number of grasps: trial 0 has {n}, "
-            f"trials {bad[:5]} have {[len(obs[i]) for i in bad[:5]]}"
+            f"trials {[b for b, _ in counts[:5]]} have {[k for _, k in counts[:5]]}"
         )
-    # The stacks the checks made: the measured poses of each trial, the plan of each trial
-    # (one object per distinct plan, estimator.grasp_stack).
-    stacks = [grasp_stack(t) for t in obs]
-    T_rg = np.stack([st.T_ref_grasp for st in stacks]) if n else np.zeros((len(obs), 0, 4, 4))
-    plans = {id(st.plan): st.plan for st in stacks}
-    for plan_obs in {id(st.plan): t for st, t in zip(stacks, obs, strict=True)}.values():
+    for _plan, _, lists, _ in checked.groups:
         # Spanning depends on the planned axes only: checked once per plan (and cached).
-        check_spanning(plan_obs, min_angle_deg=min_angle_deg)
-    if len(plans) == 1:
-        (plan,) = plans.values()
+        check_spanning(lists[0], min_angle_deg=min_angle_deg)
+    if len(checked.groups) == 1:
+        plan, _, _, T_rg = checked.groups[0]
         T_og = np.broadcast_to(plan.T_object_grasp, T_rg.shape)
         sig = np.broadcast_to(np.stack([plan.sigma_rotation, plan.sigma_translation], axis=-1),
                               (*T_rg.shape[:2], 2))
     else:
-        T_og = np.stack([st.plan.T_object_grasp for st in stacks])
-        sig = np.stack([np.stack([st.plan.sigma_rotation, st.plan.sigma_translation], axis=-1)
-                        for st in stacks])
+        n = checked.groups[0][0].n
+        B = len(trials)
+        T_rg, T_og, sig = np.empty((B, n, 4, 4)), np.empty((B, n, 4, 4)), np.empty((B, n, 2))
+        for plan, index, _, T_group in checked.groups:
+            T_rg[index], T_og[index] = T_group, plan.T_object_grasp
+            sig[index] = np.stack([plan.sigma_rotation, plan.sigma_translation], axis=-1)
     return T_og, T_rg, sig
 
 

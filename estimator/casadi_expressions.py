@@ -22,13 +22,14 @@ import casadi as ca
 import numpy as np
 
 from estimator.casadi_compile import compiled
-from estimator.grasp_stack import grasp_stack
+from estimator.grasp_stack import PlannedGeometry, grasp_stack
 from estimator.measurement import PINNED
 from estimator.types import GraspObservation
 
 __all__ = [
     "POLAR_STEPS",
     "StackEvaluator",
+    "check_outputs_expr",
     "exact_evaluator",
     "exact_function",
     "exact_start_expr",
@@ -212,33 +213,72 @@ class StackEvaluator:
             buffer.set_res(i, a)
         return buffer, evaluate
 
-    def __call__(self, observations: Sequence[GraspObservation]) -> list[np.ndarray]:
-        """The outputs, each a dense column-major 1-D array (a copy: the caller's own)."""
-        stack = grasp_stack(observations)
-        n = self._n
+    @property
+    def native(self) -> bool:
+        """Whether the evaluations run the compiled twin (bound here once it is ready)."""
+        return self._compiled or self._bind_native()
+
+    def _bind_native(self) -> bool:
         with self._lock:
             if not self._compiled:
                 native = compiled(self._function)
                 if native is not None:
                     self._buffer, self._eval = self._bind(native)
                     self._compiled = True
+        return self._compiled
+
+    def __call__(self, observations: Sequence[GraspObservation]) -> list[np.ndarray]:
+        """The outputs, each a dense column-major 1-D array (a copy: the caller's own)."""
+        stack = grasp_stack(observations)
+        return self.evaluate(stack.plan, stack.T_ref_grasp)
+
+    def evaluate(self, plan: PlannedGeometry, T_ref_grasp: np.ndarray) -> list[np.ndarray]:
+        """:meth:`__call__` on a plan and its ``(n, 4, 4)`` measured jaw poses, m."""
+        if not self._compiled:
+            self._bind_native()
+        n = self._n
+        with self._lock:
             # Column-major (4, 4 n) side by side is each pose's transpose, one after another.
-            if stack.plan is not self._plan:  # the planned poses and weights: once per plan
-                self._in[0].reshape(n, 4, 4)[...] = stack.plan.T_object_grasp.transpose(0, 2, 1)
-                self._in[2].reshape(n, 3)[...] = stack.plan.sqrt_information
-                self._plan = stack.plan
-            self._in[1].reshape(n, 4, 4)[...] = stack.T_ref_grasp.transpose(0, 2, 1)
+            if plan is not self._plan:  # the planned poses and weights: once per plan
+                self._in[0].reshape(n, 4, 4)[...] = plan.T_object_grasp.transpose(0, 2, 1)
+                self._in[2].reshape(n, 3)[...] = plan.sqrt_information
+                self._plan = plan
+            self._in[1].reshape(n, 4, 4)[...] = T_ref_grasp.transpose(0, 2, 1)
             self._eval()
             return [a.copy() for a in self._out]
 
 
+def check_outputs_expr(T_og: ca.SX, T_rg: ca.SX, n: int) -> tuple[ca.SX, ca.SX]:
+    """The numbers of :func:`estimator.geometry.check_observations`' two stacked tests.
+
+    Returns ``sep`` ``(2,)``: the mean and largest distance between two measured jaw centres, m
+    (:func:`estimator.plausibility.separations`); and ``agree``: the smallest cosine
+    ``(tr(A_i^T A_j) - 1) / 2`` between two rough object rotations ``A_k = R_rg_k R_go_k``
+    (:func:`estimator.symmetry.readings_agree`), 1 for fewer than two grasps.
+    """
+    centres = [T_rg[:3, 4 * k + 3] for k in range(n)]
+    rough = [T_rg[:3, 4 * k : 4 * k + 3] @ T_og[:3, 4 * k : 4 * k + 3].T for k in range(n)]
+    total, largest, agree = ca.SX(0.0), ca.SX(0.0), ca.SX(1.0)
+    for i in range(n):
+        for j in range(i + 1, n):
+            d = ca.sqrt(ca.sumsqr(centres[j] - centres[i]))
+            total += d
+            largest = ca.fmax(largest, d)
+            agree = ca.fmin(agree, 0.5 * (ca.dot(ca.vec(rough[i]), ca.vec(rough[j])) - 1.0))
+    mean = 2.0 * total / (n * (n - 1)) if n >= 2 else ca.SX(0.0)
+    return ca.vertcat(mean, largest), agree
+
+
 @functools.cache
 def exact_function(n: int) -> ca.Function:
-    """The exact closed form of ``n`` grasps and its whitened residuals, one function.
+    """The exact closed form of ``n`` grasps, its whitened residuals and the stacked checks.
 
     Inputs as :func:`stacked_function` (``T_og``, ``T_rg``, ``w``). Outputs: ``T`` ``(4, 4)``,
     ``r`` ``(3 n,)`` the whitened residuals there, ``change`` the last change of the polar
-    iteration (:func:`exact_start_expr`).
+    iteration (:func:`exact_start_expr`), and the numbers of the unit and symmetry tests,
+    ``sep`` and ``agree`` (:func:`check_outputs_expr`): once compiled, the checks of every
+    estimate run in the call that also gives the start
+    (:func:`estimator.geometry.check_observations`).
     """
     T_og = ca.SX.sym("T_og", 4, 4 * n)
     T_rg = ca.SX.sym("T_rg", 4, 4 * n)
@@ -248,8 +288,9 @@ def exact_function(n: int) -> ca.Function:
     r = ca.vertcat(*(grasp_residual_expr(R, p, T_og[:, 4 * k : 4 * k + 4],
                                          T_rg[:, 4 * k : 4 * k + 4], w[:, k])
                      for k in range(n)))
-    return ca.Function(f"grasp_exact_{n}", [T_og, T_rg, w], [T, r, change],
-                       ["T_og", "T_rg", "w"], ["T", "r", "change"])
+    sep, agree = check_outputs_expr(T_og, T_rg, n)
+    return ca.Function(f"grasp_exact_{n}", [T_og, T_rg, w], [T, r, change, sep, agree],
+                       ["T_og", "T_rg", "w"], ["T", "r", "change", "sep", "agree"])
 
 
 _EXACT: dict[int, StackEvaluator] = {}

@@ -12,7 +12,7 @@ import numpy as np
 from estimator import kernels, se3
 from estimator.errors import DegenerateGraspsError, InvalidOptionError
 from estimator.geometry import MIN_AXIS_ANGLE_DEG, check_observations, check_spanning
-from estimator.grasp_stack import grasp_stack
+from estimator.grasp_stack import EXACT_CHECKS, grasp_stack
 from estimator.measurement import commanded_poses, stacked_residuals
 from estimator.types import GraspObservation, PoseEstimate
 
@@ -83,7 +83,14 @@ def _compiled_exact(
     n = len(observations)
     if not 3 <= n <= _COMPILED_MAX:
         return None
-    T, r, change = _exact_evaluator()(n)(observations)
+    stack = grasp_stack(observations)
+    out = stack.exact  # evaluated by the checks
+    if out is None:
+        evaluator = _exact_evaluator()(n)
+        out = evaluator.evaluate(stack.plan, stack.T_ref_grasp)
+        if evaluator.native:  # from now on the checks evaluate it (geometry.check_observations)
+            EXACT_CHECKS[n] = evaluator
+    T, r, change = out[:3]
     if not change[0] < _POLAR_DONE:  # NaN too
         return None
     return T.reshape(4, 4, order="F"), r.reshape(n, 3)

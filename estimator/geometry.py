@@ -9,7 +9,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from estimator.errors import DegenerateGraspsError, InvalidObservationError, check_number
-from estimator.grasp_stack import GraspStack, planned_geometry, stack_measured
+from estimator.grasp_stack import EXACT_CHECKS, GraspStack, planned_geometry, stack_measured
 from estimator.plausibility import check_separations, maybe_implausible, separations
 from estimator.symmetry import maybe_turned, readings_agree, resolve_symmetry
 from estimator.types import GraspObservation
@@ -78,15 +78,30 @@ def check_observations(observations: object) -> list[GraspObservation]:
             )
     plan = planned_geometry(obs)  # the sigma check, on a plan not seen before
     T_rg = stack_measured(obs)
+    exact = None
     if len(obs) >= 2:
         # estimator.plausibility.check_units and the agreement test of resolve_symmetry on the
-        # stacked arrays; only a set with a turned reading takes the full resolution.
-        check_separations(plan.separation, separations(T_rg[:, :3, 3]))
-        if not readings_agree(T_rg, plan.R_grasp_object_padded):
-            obs = resolve_symmetry(obs)[0]
-            T_rg = stack_measured(obs)
+        # stacked arrays; only a set with a turned reading takes the full resolution. Once the
+        # closed form is compiled, its call computes both tests' numbers (and the closed form,
+        # kept for the estimate); an agreement near the threshold is decided by the test itself.
+        evaluator = EXACT_CHECKS.get(len(obs))
+        if evaluator is not None:
+            exact = evaluator.evaluate(plan, T_rg)
+            sep = exact[3]
+            check_separations(plan.separation, (float(sep[0]), float(sep[1])))
+            if not exact[4][0] > -1e-12 + 1e-9:  # NaN too
+                exact = None
+                if not readings_agree(T_rg, plan.R_grasp_object_padded):
+                    obs = resolve_symmetry(obs)[0]
+                    T_rg = stack_measured(obs)
+        else:
+            check_separations(plan.separation, separations(T_rg[:, :3, 3]))
+            if not readings_agree(T_rg, plan.R_grasp_object_padded):
+                obs = resolve_symmetry(obs)[0]
+                T_rg = stack_measured(obs)
     out = _CheckedObservations(obs)
     out.stack = GraspStack(plan, T_rg)
+    out.stack.exact = exact
     return out
 
 
@@ -102,37 +117,75 @@ def check_trials(trials: Sequence[object]) -> list[list[GraspObservation]]:
         As :func:`check_observations`, for the first trial that fails a check (the sigma
         and type checks in trial order, then the unit checks).
     """
+    checked = CheckedTrials.of(trials)
     out: list = [None] * len(trials)
-    groups: dict[int, tuple[object, list[int], list[list[GraspObservation]]]] = {}
-    for b, t in enumerate(trials):
-        if type(t) is _CheckedObservations or isinstance(t, GraspObservation):
-            out[b] = check_observations(t)
-            continue
-        try:
-            obs = list(t)  # type: ignore[call-overload]
-        except TypeError:
-            out[b] = check_observations(t)  # raises the named error
-            continue
-        for o in obs:
-            if type(o) is not GraspObservation and not isinstance(o, GraspObservation):
-                check_observations(obs)  # raises the named error
-        plan = planned_geometry(obs)
-        group = groups.setdefault(id(plan), (plan, [], []))
-        group[1].append(b)
-        group[2].append(obs)
-    for plan, index, lists in groups.values():
-        n = plan.n
-        T_rg = np.array([[o.T_ref_grasp for o in obs] for obs in lists]).reshape(
-            len(lists), n, 4, 4)
-        units = maybe_implausible(plan.separation, T_rg[:, :, :3, 3])
-        turned = maybe_turned(T_rg[:, :, :3, :3], plan.R_grasp_object) if n >= 2 else units
-        for i in np.flatnonzero(units | turned).tolist():
-            out[index[i]] = check_observations(lists[i])  # decides, names the error
+    for b, obs in checked.single.items():
+        out[b] = obs
+    for plan, index, lists, T_rg in checked.groups:
         for i, (b, obs) in enumerate(zip(index, lists, strict=True)):
             if out[b] is None:
-                checked = out[b] = _CheckedObservations(obs)
-                checked.stack = GraspStack(plan, T_rg[i])
+                out[b] = _CheckedObservations(obs)
+                out[b].stack = GraspStack(plan, T_rg[i])
     return out
+
+
+class CheckedTrials:
+    """Many trials after the checks of :func:`check_trials`, as stacked arrays per plan.
+
+    What :mod:`estimator.batch` reads: the measured poses of the trials that share a plan in
+    one array, with no per-trial objects for the trials that passed the stacked tests.
+
+    Attributes:
+        groups: Per distinct plan ``(plan, trial indices, trials, T_ref_grasp (b, n, 4, 4))``,
+            in order of first appearance; the rows of a trial in ``single`` are its checked
+            (for a turned reading: resolved) measurements.
+        single: The trials that took :func:`check_observations`, by index: the checked lists.
+    """
+
+    __slots__ = ("groups", "single")
+
+    def __init__(self, groups: list, single: dict) -> None:
+        self.groups = groups
+        self.single = single
+
+    @classmethod
+    def of(cls, trials: Sequence[object]) -> CheckedTrials:
+        """Check ``trials`` (:func:`check_trials`' checks and errors)."""
+        single: dict[int, list[GraspObservation]] = {}
+        groups: dict[int, tuple] = {}
+        for b, t in enumerate(trials):
+            if type(t) is _CheckedObservations:
+                obs = single[b] = t  # checked before; its plan's group still stacks it
+                plan = t.stack.plan if t.stack is not None else planned_geometry(t)
+            else:
+                if isinstance(t, GraspObservation):
+                    check_observations(t)  # raises the named error
+                try:
+                    obs = list(t)  # type: ignore[call-overload]
+                except TypeError:
+                    check_observations(t)  # raises the named error
+                for o in obs:
+                    if type(o) is not GraspObservation and not isinstance(o, GraspObservation):
+                        check_observations(obs)  # raises the named error
+                plan = planned_geometry(obs)
+            group = groups.get(id(plan))
+            if group is None:
+                group = groups[id(plan)] = (plan, [], [])
+            group[1].append(b)
+            group[2].append(obs)
+        out = []
+        for plan, index, lists in groups.values():
+            n = plan.n
+            T_rg = np.array([[o.T_ref_grasp for o in obs] for obs in lists]).reshape(
+                len(lists), n, 4, 4)
+            units = maybe_implausible(plan.separation, T_rg[:, :, :3, 3])
+            turned = maybe_turned(T_rg[:, :, :3, :3], plan.R_grasp_object) if n >= 2 else units
+            for i in np.flatnonzero(units | turned).tolist():
+                obs = single[index[i]] = check_observations(lists[i])  # decides, names the error
+                T_rg[i] = obs.stack.T_ref_grasp
+            T_rg.setflags(write=False)
+            out.append((plan, index, lists, T_rg))
+        return cls(out, single)
 
 
 def _clearly_spanning(axes: np.ndarray, min_angle_deg: float) -> bool:

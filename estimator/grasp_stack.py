@@ -22,7 +22,14 @@ from estimator.conditioning import NORMAL_EQUATIONS_COND, scaled_condition
 from estimator.plausibility import check_sigmas, separations
 from estimator.types import GraspObservation, frozen_array
 
-__all__ = ["GraspStack", "PlannedGeometry", "grasp_stack", "planned_geometry", "stack_measured"]
+__all__ = [
+    "EXACT_CHECKS",
+    "GraspStack",
+    "PlannedGeometry",
+    "grasp_stack",
+    "planned_geometry",
+    "stack_measured",
+]
 
 #: Plans kept by :func:`planned_geometry` (the cache is cleared when full).
 CACHE_SIZE = 1024
@@ -120,6 +127,14 @@ class PlannedGeometry:
 
 _PLANS: dict[tuple, PlannedGeometry] = {}
 
+#: The compiled closed forms by number of grasps, once :mod:`estimator.closed_form` has one
+#: (:class:`estimator.casadi_expressions.StackEvaluator` of
+#: :func:`~estimator.casadi_expressions.exact_function`): its outputs include the numbers of the
+#: unit and symmetry tests, so :func:`estimator.geometry.check_observations` runs them there and
+#: keeps the closed form in :attr:`GraspStack.exact`. Empty until then (and without a C
+#: compiler): the checks run in Python.
+EXACT_CHECKS: dict[int, object] = {}
+
 
 def _key(observations: Sequence[GraspObservation]) -> tuple:
     return tuple([(o.T_object_grasp.tobytes(), o.sigma_rotation, o.sigma_translation)
@@ -152,15 +167,19 @@ class GraspStack:
     Attributes:
         plan: The :class:`PlannedGeometry`.
         T_ref_grasp: ``(n, 4, 4)`` measured jaw poses, reference frame, m (read-only).
+        exact: The outputs of the compiled closed form
+            (:func:`estimator.casadi_expressions.exact_function`) on these grasps if the checks
+            evaluated it (:data:`EXACT_CHECKS`), else ``None``.
     """
 
-    __slots__ = ("T_ref_grasp", "_rows", "plan")
+    __slots__ = ("T_ref_grasp", "_rows", "exact", "plan")
 
     def __init__(self, plan: PlannedGeometry, T_ref_grasp: np.ndarray) -> None:
         self.plan = plan
         T_ref_grasp.setflags(write=False)
         self.T_ref_grasp = T_ref_grasp
         self._rows: list | None = None
+        self.exact: list[np.ndarray] | None = None
 
     @property
     def rows(self) -> list:

@@ -143,6 +143,65 @@ def test_compiled_casadi_solve_equals_the_virtual_machine(monkeypatch):
             np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
 
 
+@pytest.fixture
+def compiled_checks(monkeypatch):
+    """The compiled closed forms of 3 and 4 grasps, registered for the checks (this test only)."""
+    from estimator import casadi_compile, casadi_expressions
+    from estimator.grasp_stack import EXACT_CHECKS
+
+    monkeypatch.setenv("REGRASP_CASADI_COMPILE", "1")
+    evaluators = {}
+    for n in (3, 4):
+        f = casadi_expressions.exact_function(n)
+        monkeypatch.delitem(casadi_compile._ready, f.name(), raising=False)
+        monkeypatch.delitem(casadi_expressions._EXACT, n, raising=False)
+        monkeypatch.delitem(EXACT_CHECKS, n, raising=False)
+        if casadi_compile.wait_compiled(f, timeout=600) is None:
+            pytest.skip("no C compiler: the checks run in Python only")
+        evaluators[n] = casadi_expressions.exact_evaluator(n)
+        assert evaluators[n].native
+    return EXACT_CHECKS, evaluators
+
+
+def test_the_checks_in_the_compiled_closed_form_decide_as_the_python_checks(compiled_checks):
+    registry, evaluators = compiled_checks
+    rng = np.random.default_rng(2033)
+    fused_count = 0
+    for i in range(60):
+        grasps = random_triplet(rng, 5.0) if i % 2 else np.concatenate(
+            [random_triplet(rng, 10.0), [jaw_frame(rng.uniform(-0.05, 0.05, 3),
+                                                   rng.normal(size=3), rng.normal(size=3))]])
+        obs, _ = _trial(rng, grasps)
+        n = len(obs)
+        if i % 3 == 0:  # turned readings: resolved by the full resolution either way
+            obs = [dataclasses.replace(o, T_ref_grasp=o.T_ref_grasp @ FLIP)
+                   if rng.random() < 0.4 else o for o in obs]
+        if i % 10 == 5:  # the measurements in millimetres: the same error
+            obs = [dataclasses.replace(o, T_ref_grasp=se3.make_pose(
+                o.T_ref_grasp[:3, :3], o.T_ref_grasp[:3, 3] * 1000)) for o in obs]
+        results = []
+        for fused in (False, True):
+            if fused:
+                registry[n] = evaluators[n]
+            else:
+                registry.pop(n, None)
+            try:
+                checked = check_observations(obs)
+            except ImplausibleUnitsError as exc:
+                results.append(str(exc))
+                continue
+            assert (checked.stack.exact is not None) == fused or i % 3 == 0
+            fused_count += checked.stack.exact is not None
+            results.append((checked.stack.T_ref_grasp,
+                            estimator.estimate_exact(checked).T_ref_object))
+        if isinstance(results[0], str):
+            assert results[0] == results[1]
+        else:
+            np.testing.assert_array_equal(results[0][0], results[1][0])
+            np.testing.assert_allclose(results[0][1], results[1][1], atol=1e-15)
+    assert fused_count >= 30
+
+
 # --- the checks on stacked arrays and the plan cache -----------------------------------------
 
 def test_the_plan_cache_is_keyed_by_content_never_by_object():
@@ -209,6 +268,33 @@ def test_stacked_symmetry_check_turns_the_same_readings_as_the_full_resolution()
                                       np.array([o.T_ref_grasp for o in expected]))
         np.testing.assert_allclose(estimator.estimate_exact(turned).T_ref_object,
                                    estimator.estimate_exact(obs).T_ref_object, atol=1e-12)
+
+
+def test_the_cholesky_covariance_is_symmetric_as_computed_and_equals_the_inverse():
+    rng = np.random.default_rng(2031)
+    for _ in range(2000):
+        J = rng.normal(size=(18, 6)) * 10.0 ** rng.uniform(-4, 4, size=6)
+        C = scaled_covariance(J, normal_equations=True)
+        assert np.array_equal(C, C.T)
+        ref = np.linalg.inv(J.T @ J)
+        np.testing.assert_allclose(C, ref, atol=1e-12 * np.abs(ref).max())
+
+
+def test_a_batch_of_mixed_plans_and_checked_trials_equals_the_single_trial_estimates():
+    rng = np.random.default_rng(2032)
+    plans = [paper_grasps("l_bar"), paper_grasps("diamond_l")]
+    trials = [_trial(rng, plans[k % 2])[0] for k in range(12)]
+    trials[3] = check_observations(trials[3])  # checked before: stacked with its plan
+    batch = estimator.estimate_batch(trials)
+    for i, t in enumerate(trials):
+        single = estimator.estimate_gtsam(t)
+        np.testing.assert_allclose(batch.T_ref_object[i], single.T_ref_object, atol=1e-12)
+        np.testing.assert_allclose(batch.covariance[i], single.covariance,
+                                   atol=1e-9 * np.abs(single.covariance).max())
+    t = _trial(rng, plans[0])[0]
+    four = [*t, t[0]]  # the same grasp twice: a plan of four
+    with pytest.raises(InvalidObservationError, match=r"trial 0 has 3.*trials \[2\] have \[4\]"):
+        estimator.estimate_batch([trials[0], trials[1], four])
 
 
 def test_batched_checks_equal_the_single_trial_checks():
