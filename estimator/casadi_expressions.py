@@ -275,10 +275,11 @@ def exact_function(n: int) -> ca.Function:
 
     Inputs as :func:`stacked_function` (``T_og``, ``T_rg``, ``w``). Outputs: ``T`` ``(4, 4)``,
     ``r`` ``(3 n,)`` the whitened residuals there, ``change`` the last change of the polar
-    iteration (:func:`exact_start_expr`), and the numbers of the unit and symmetry tests,
-    ``sep`` and ``agree`` (:func:`check_outputs_expr`): once compiled, the checks of every
-    estimate run in the call that also gives the start
-    (:func:`estimator.geometry.check_observations`).
+    iteration (:func:`exact_start_expr`), the numbers of the unit and symmetry tests, ``sep``
+    and ``agree`` (:func:`check_outputs_expr`), and ``xi`` ``(6, n)``: per grasp
+    ``log(inv(T) T_rg_k inv(T_og_k))``, the pose that makes grasp ``k`` exact relative to
+    ``T`` (GTSAM's ``Logmap``). Once compiled, the checks of every estimate run in the call that
+    also gives the start (:func:`estimator.geometry.check_observations`).
     """
     T_og = ca.SX.sym("T_og", 4, 4 * n)
     T_rg = ca.SX.sym("T_rg", 4, 4 * n)
@@ -289,8 +290,18 @@ def exact_function(n: int) -> ca.Function:
                                          T_rg[:, 4 * k : 4 * k + 4], w[:, k])
                      for k in range(n)))
     sep, agree = check_outputs_expr(T_og, T_rg, n)
-    return ca.Function(f"grasp_exact_{n}", [T_og, T_rg, w], [T, r, change, sep, agree],
-                       ["T_og", "T_rg", "w"], ["T", "r", "change", "sep", "agree"])
+    # Per grasp the object pose that makes it exact, M_k = T_rg_k inv(T_og_k), relative to the
+    # closed form: log(inv(T) M_k), the means of the GTSAM priors of the relative graph.
+    twists = []
+    for k in range(n):
+        R_og, p_og = T_og[:3, 4 * k : 4 * k + 3], T_og[:3, 4 * k + 3]
+        R_rg, p_rg = T_rg[:3, 4 * k : 4 * k + 3], T_rg[:3, 4 * k + 3]
+        R_m = R_rg @ R_og.T
+        p_m = p_rg - R_m @ p_og
+        twists.append(se3_log(R.T @ R_m, R.T @ (p_m - p)))
+    return ca.Function(f"grasp_exact_{n}", [T_og, T_rg, w],
+                       [T, r, change, sep, agree, ca.horzcat(*twists)],
+                       ["T_og", "T_rg", "w"], ["T", "r", "change", "sep", "agree", "xi"])
 
 
 _EXACT: dict[int, StackEvaluator] = {}

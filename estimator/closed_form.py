@@ -96,6 +96,23 @@ def _compiled_exact(
     return T.reshape(4, 4, order="F"), r.reshape(n, 3)
 
 
+def exact_start(observations: Sequence[GraspObservation]) -> tuple[float, np.ndarray] | None:
+    """What the checks computed at :func:`exact_pose`'s pose ``T``, if they did.
+
+    Known when the checks evaluated the compiled closed form on these grasps
+    (:attr:`estimator.grasp_stack.GraspStack.exact`) and its polar iteration converged, which is
+    when :func:`exact_pose` returns that pose; else ``None``.
+
+    Returns:
+        ``(cost, xi)``: half the squared whitened residual at ``T``, and ``(n, 6)`` per grasp
+        ``log(inv(T) T_ref_grasp_k inv(T_object_grasp_k))`` (body ``[omega, v]``, rad and m).
+    """
+    out = getattr(getattr(observations, "stack", None), "exact", None)
+    if out is None or not out[2][0] < _POLAR_DONE:
+        return None
+    return 0.5 * float(out[1] @ out[1]), out[5].reshape(-1, 6)
+
+
 def exact_pose(
     observations: Sequence[GraspObservation], *, min_angle_deg: float = MIN_AXIS_ANGLE_DEG,
     checked: bool = False, compiled: bool = True,

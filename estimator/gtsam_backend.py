@@ -22,9 +22,12 @@ whitened residual (~1e-11 m); the final Gauss–Newton step (in GTSAM, on the sa
 it to machine precision, so both formulations give the same estimate to rounding (1e-12).
 
 Plain least squares from the exact closed form ``T0`` (no prior, no robust kernel, no
-``initial``) skips LM: undamped Gauss–Newton converges from there in three steps. With
-``"pose3"`` factors it solves for ``inv(T0) X`` (priors at ``inv(T0) M``, the same errors and
-body Jacobians) from the identity, so that no ``Values`` is built per call.
+``initial``) skips LM: undamped Gauss–Newton converges from there in two or three steps, and is
+kept if it ends at a cost no larger than ``T0``'s (else LM runs). With ``"pose3"`` factors it
+solves for ``inv(T0) X`` (priors at ``inv(T0) M``, the same errors and body Jacobians) from the
+identity, so that no ``Values`` is built per call; when the checks evaluated the compiled closed
+form (:func:`estimator.closed_form.exact_start`), the priors are the exponentials of the
+logarithms it computed, and its cost at ``T0`` is the start's.
 """
 
 from __future__ import annotations
@@ -39,6 +42,7 @@ import numpy as np
 
 from estimator import se3
 from estimator.backends import finish_estimate
+from estimator.closed_form import exact_start
 from estimator.conditioning import scaled_covariance, scaled_gauss_newton_step
 from estimator.diagnostics import DEFAULT_CONFIDENCE
 from estimator.errors import ConvergenceError, InvalidOptionError, UnobservableError
@@ -115,7 +119,7 @@ def _sqrt_information_model(S: np.ndarray) -> gtsam.noiseModel.Gaussian:
 def _pose3_factors(
     observations: Sequence[GraspObservation], scales: np.ndarray, mestimator: object | None,
     J0: np.ndarray | None = None, graph: gtsam.NonlinearFactorGraph | None = None,
-    T_start: np.ndarray | None = None,
+    T_start: np.ndarray | None = None, twists: np.ndarray | None = None,
 ) -> list[gtsam.PriorFactorPose3]:
     """The grasps as C++ ``PriorFactorPose3`` factors (module docstring).
 
@@ -124,7 +128,10 @@ def _pose3_factors(
     caller has it: its rows ``3k:3k+3`` are the square-root information. With ``graph`` the
     factors are added to it in C++ (``addPriorPose3``) and the list is empty. With ``T_start``
     the variable is ``inv(T_start) X`` (priors at ``inv(T_start) M``): the same errors and
-    body Jacobians, for a solve that starts at the identity.
+    body Jacobians, for a solve that starts at the identity; ``twists`` ``(n, 6)``, if the
+    caller has them, are those priors' logarithms (:func:`estimator.closed_form.exact_start`),
+    and the priors are their exponentials (``Pose3.Expmap``: a third of the cost of a
+    ``Pose3`` from a matrix, and the same pose to rounding).
     """
     n = len(observations)
     unit = scales is _UNIT_SCALES
@@ -145,6 +152,10 @@ def _pose3_factors(
             models = [gtsam.noiseModel.Robust.Create(mestimator, m) for m in models]
         if plain:  # the plan's own models, reused for every trial of the plan
             stack.plan.memo["gtsam noise"] = models
+    if twists is not None and graph is not None:
+        for k in range(n):
+            graph.addPriorPose3(_KEY, gtsam.Pose3.Expmap(twists[k]), models[k])
+        return []
     if stack is not None:
         M = stack.T_ref_grasp @ stack.plan.T_grasp_object
     else:
@@ -168,17 +179,19 @@ def _graph(
     factors: str = "custom",
     J0: np.ndarray | None = None,
     T_start: np.ndarray | None = None,
+    twists: np.ndarray | None = None,
 ) -> gtsam.NonlinearFactorGraph:
     """The graph: one factor per grasp of positive weight (in order), then the prior.
 
     ``J0``: the grasps' information Jacobian, if the caller has it (``"pose3"`` reuses it).
     ``T_start``: plain least squares with ``"pose3"`` factors and no prior only, the graph of
-    ``inv(T_start) X`` (:func:`_pose3_factors`).
+    ``inv(T_start) X`` (:func:`_pose3_factors`), with ``twists`` the logarithms of its priors
+    if the caller has them.
     """
     graph = gtsam.NonlinearFactorGraph()
     if weights is None and robust is None and factors == "pose3":
         # Plain least squares, every grasp (each estimate): no weights to apply.
-        _pose3_factors(observations, _UNIT_SCALES, None, J0, graph, T_start)
+        _pose3_factors(observations, _UNIT_SCALES, None, J0, graph, T_start, twists)
         if prior is not None:
             graph.add(_prior_factor(prior))
         return graph
@@ -463,13 +476,16 @@ def estimate_gtsam(
             # From the exact closed form, within the noise of the optimum: Gauss-Newton, on
             # the graph of inv(T0) X from the identity (a Values made once: building one per
             # call costs as much as a Gauss-Newton step).
-            solved = _gauss_newton(_graph(obs, pr, factors=fac, J0=J0, T_start=T0), None,
-                                   min(max_iterations, GAUSS_NEWTON_STEPS))
+            start = exact_start(obs)  # the checks' closed form: its cost and relative priors
+            graph = _graph(obs, pr, factors=fac, J0=J0, T_start=T0,
+                           twists=None if start is None else start[1])
+            solved = _gauss_newton(graph, None, min(max_iterations, GAUSS_NEWTON_STEPS),
+                                   None if start is None else start[0])
         elif robust is None and pr is None and initial is None:
             solved = _gauss_newton(_graph(obs, pr, factors=fac, J0=J0), T0,
                                    min(max_iterations, GAUSS_NEWTON_STEPS))
         if solved is not None:
-            values, iterations, delta, Ab_last = solved
+            values, iterations, delta, A, b = solved
             extra["polish_step"] = delta
         else:
             graph = _graph(obs, pr, robust=robust, threshold=threshold, factors=fac, J0=J0)
@@ -498,9 +514,7 @@ def estimate_gtsam(
     # the last linearisation is a step below STEP_TOL (1e-12) from the solution: its Jacobian
     # is the solution's to that order, and b moved by A @ step exactly to first order (the
     # second-order term, ~1e-24, is below rounding). That saves linearising once more.
-    if solved is not None:
-        A, b = Ab_last[:, :6], Ab_last[:, 6] - Ab_last[:, :6] @ delta
-    else:
+    if solved is None:
         Ab = graph.linearize(values).augmentedJacobian()
         A, b = Ab[:, :6], Ab[:, 6]
     residuals = None
@@ -525,8 +539,6 @@ def estimate_gtsam(
 GAUSS_NEWTON_STEPS = 6
 #: Largest component of a Gauss-Newton step (rad, m) at which the solve has converged.
 STEP_TOL = 1e-12
-#: Steps smaller than this (rad, m) decrease the cost by less than its rounding: not tested.
-_ROUNDING_STEP = 1e-8
 
 
 def _step(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values) -> gtsam.VectorValues:
@@ -562,31 +574,41 @@ _IDENTITY.insert(_KEY, gtsam.Pose3())
 
 
 def _gauss_newton(
-    graph: gtsam.NonlinearFactorGraph, T_start: np.ndarray | None, steps: int
-) -> tuple[gtsam.Values, int, np.ndarray, np.ndarray] | None:
+    graph: gtsam.NonlinearFactorGraph, T_start: np.ndarray | None, steps: int,
+    start_cost: float | None = None,
+) -> tuple[gtsam.Values, int, np.ndarray, np.ndarray, np.ndarray] | None:
     """Undamped Gauss-Newton on ``graph`` from ``T_start`` (``None``: the identity).
 
+    Accepted when a step falls below :data:`STEP_TOL` (a stationary point) at a cost no larger
+    than the start's (``start_cost`` if the caller knows it, else ``graph.error`` there): the
+    cost is read from the last linearisation, so no step evaluates it.
+
     Returns:
-        ``(values, steps, last step, [A | b])``: the solution, the steps taken, the last
-        (below :data:`STEP_TOL`) step and the augmented Jacobian of the last linearisation,
-        taken that step before the solution. ``None`` if no step fell below :data:`STEP_TOL`
-        within ``steps`` or the cost grew (the caller then runs Levenberg-Marquardt).
+        ``(values, steps, last step, A, b)``: the solution, the steps taken, the last (below
+        :data:`STEP_TOL`) step, and the whitened Jacobian and minus the whitened error at the
+        solution (the last linearisation, taken that step before: its Jacobian is the
+        solution's to first order in the step, and ``b`` is moved by ``A @ step``). ``None`` if
+        no step fell below :data:`STEP_TOL` within ``steps`` or the cost grew (the caller then
+        runs Levenberg-Marquardt).
     """
     if T_start is None:
         values = _IDENTITY
     else:
         values = gtsam.Values()
         values.insert(_KEY, gtsam.Pose3(T_start))
-    cost = graph.error(values)
+    if start_cost is None:
+        start_cost = graph.error(values)
     for it in range(1, steps + 1):
         delta, linear, dx = _linear_step(graph, values)
         values = values.retract(delta)
-        largest = max(map(abs, dx))
-        if largest < STEP_TOL:
-            return values, it, np.array(dx), linear.augmentedJacobian()
-        if largest > _ROUNDING_STEP:  # below: a decrease under rounding
-            new_cost = graph.error(values)
-            if not new_cost <= cost:
+        if max(map(abs, dx)) < STEP_TOL:
+            Ab = linear.augmentedJacobian()
+            step = np.array(dx)
+            A = Ab[:, :6]
+            b = Ab[:, 6] - A @ step
+            # Rounding of the two costs (1e-16 relative) must not send a noise-free estimate,
+            # whose costs are both ~1e-30, to Levenberg-Marquardt.
+            if not 0.5 * float(b @ b) <= start_cost * (1.0 + 1e-9) + 1e-24:
                 return None
-            cost = new_cost
+            return values, it, step, A, b
     return None

@@ -50,6 +50,8 @@ def check_robust(robust: object, threshold: object = None) -> tuple[str | None, 
         UnknownRobustKernelError: If ``robust`` is not ``None`` or one of :data:`ROBUST_KERNELS`.
         InvalidOptionError: If ``threshold`` is not a positive finite number.
     """
+    if robust is None and threshold is None:  # plain least squares: every default estimate
+        return None, DEFAULT_THRESHOLD
     if robust is not None and robust not in ROBUST_KERNELS:
         raise UnknownRobustKernelError(
             f"unknown robust kernel {robust!r}; known kernels: {', '.join(ROBUST_KERNELS)} "

@@ -202,6 +202,34 @@ def test_the_checks_in_the_compiled_closed_form_decide_as_the_python_checks(comp
     assert fused_count >= 30
 
 
+def test_gtsam_from_the_compiled_checks_equals_gtsam_from_the_python_checks(compiled_checks):
+    from estimator.closed_form import exact_start
+
+    registry, evaluators = compiled_checks
+    rng = np.random.default_rng(2034)
+    for i in range(40):
+        grasps = random_triplet(rng, 5.0) if i % 4 else paper_grasps("l_bar")
+        obs, _ = _trial(rng, grasps)
+        registry.pop(3, None)
+        python = estimator.estimate_gtsam(check_observations(obs))
+        registry[3] = evaluators[3]
+        checked = check_observations(obs)
+        cost, xi = exact_start(checked)
+        # The relative priors the graph is built from: GTSAM's Logmap of inv(T) M_k.
+        T0 = estimator.estimate_exact(checked).T_ref_object
+        for k, o in enumerate(checked):
+            M = o.T_ref_grasp @ se3.inverse(o.T_object_grasp)
+            np.testing.assert_allclose(
+                xi[k], gtsam.Pose3.Logmap(gtsam.Pose3(se3.inverse(T0) @ M)), atol=1e-14)
+        fused = estimator.estimate_gtsam(checked)
+        np.testing.assert_allclose(fused.T_ref_object, python.T_ref_object, atol=1e-12)
+        np.testing.assert_allclose(fused.residuals, python.residuals, atol=1e-12)
+        np.testing.assert_allclose(fused.covariance, python.covariance,
+                                   atol=1e-12 * np.abs(python.covariance).max())
+        assert fused.iterations == python.iterations
+        assert cost == pytest.approx(0.5 * np.sum(estimator.estimate_exact(checked).residuals**2))
+
+
 # --- the checks on stacked arrays and the plan cache -----------------------------------------
 
 def test_the_plan_cache_is_keyed_by_content_never_by_object():
