@@ -296,9 +296,9 @@ def finish_estimate(
             iterations=iterations, final_cost=cost, solve_time=solve_time,
             rejected=tuple((extras or {}).get("rejected", ())))[0]
 
-    return PoseEstimate(
+    return PoseEstimate.adopt(
         T_ref_object, method, residuals, covariance=covariance,
-        info=dict(extras or {}), iterations=iterations,
+        info=dict(extras) if extras else {}, iterations=iterations,
         timings={"start": t_prepared - t_start, "solve": t_solved - t_prepared,
                  "covariance": t_done - t_solved},
         diagnose=diagnose,

@@ -217,7 +217,43 @@ class PoseEstimate:
         object.__setattr__(self, "timings", types.MappingProxyType(timings))
         if isinstance(self.info, EstimateInfo) and self.diagnose is None:
             return
-        items = dict(self.info)
+        self._settle_info(timings, dict(self.info))
+
+    @classmethod
+    def adopt(
+        cls,
+        T_ref_object: np.ndarray,
+        method: str,
+        residuals: np.ndarray,
+        *,
+        covariance: np.ndarray | None,
+        info: dict[str, Any],
+        iterations: int | None,
+        timings: dict[str, float],
+        diagnose: Callable[[], Any] | None,
+    ) -> PoseEstimate:
+        """The estimate of a back end that hands over what it made for it, frozen in place.
+
+        The constructor copies the arrays and mappings it is given, whose owner may change them
+        later. :func:`estimator.finish_estimate` hands over the residuals and covariance it made
+        (float arrays nobody else holds) and its ``info`` and ``timings`` dicts: they are taken
+        as they are and made read-only. The pose is copied (it can be the caller's ``initial``).
+        """
+        self = cls.__new__(cls)
+        set_ = object.__setattr__
+        set_(self, "T_ref_object", frozen_array(T_ref_object))
+        set_(self, "method", method)
+        set_(self, "residuals", _freeze(np.asarray(residuals, dtype=float)))
+        set_(self, "covariance", None if covariance is None
+             else _freeze(np.asarray(covariance, dtype=float)))
+        set_(self, "iterations", iterations)
+        set_(self, "timings", types.MappingProxyType(timings))
+        set_(self, "diagnose", diagnose)
+        self._settle_info(timings, info)
+        return self
+
+    def _settle_info(self, timings: dict[str, float], items: dict[str, Any]) -> None:
+        """``info`` as an :class:`EstimateInfo` of ``items``, the typed fields and the diagnosis."""
         diagnose = None
         if self.diagnose is not None:
             run = self.diagnose
