@@ -13,10 +13,12 @@ loaded from the on-disk cache if an earlier run compiled them, else compiled now
 first line reports), so that warm calls run the compiled code; ``REGRASP_CASADI_COMPILE=0``
 measures CasADi's virtual machine instead. Warm times are medians over repeated calls
 (``--trials``, 200 by default), each on its own freshly simulated trial (nothing measured is
-repeated), all measured in one run. What depends only on the plan (the planned jaw poses and
-sigmas, :mod:`estimator.grasp_stack`) is cached by content from the first call on, as it is
-for any user executing a plan many times. The optimised methods compute their covariance on
-every call; their diagnostics are computed on first access, timed separately (the
+repeated), all measured in one run, in ``--rounds`` rounds (10 by default): each round runs
+every method, one after the other, on its share of the trials, so that a change of the
+machine's speed during the run reaches every method alike. What depends only on the plan (the
+planned jaw poses and sigmas, :mod:`estimator.grasp_stack`) is cached by content from the first
+call on, as it is for any user executing a plan many times. The optimised methods compute their
+covariance on every call; their diagnostics are computed on first access, timed separately (the
 ``diag µs`` column: reading ``est.diagnostics`` once).
 
 A second table splits the warm time of the optimised methods into the phases they record in
@@ -30,7 +32,8 @@ observations (stacking them included) and :func:`estimator.estimate_batch_arrays
 arrays; and its largest deviation from single-trial ``"gtsam"`` over every trial of the first
 table (pose entries, m, and covariance relative to its largest entry).
 
-Run: ``python benchmarks/bench_estimators.py [--trials 200] [--batch 20000] [--object l_bar]``.
+Run: ``python benchmarks/bench_estimators.py [--trials 200] [--rounds 10] [--batch 20000]
+[--object l_bar]``.
 """
 
 from __future__ import annotations
@@ -94,6 +97,27 @@ def time_method(fn, trials):
     return first, np.array(times), first_est, ests
 
 
+def time_in_rounds(methods, trials, rounds):
+    """:func:`time_method` of every method, the warm calls in ``rounds`` rounds.
+
+    Each round runs every method, one after the other, on its share of ``trials[1:]``: a change
+    of the machine's speed during the run (on this shared machine the baseline has measured
+    710 and 1335 µs a few minutes apart) then reaches every method alike, while each method's
+    calls still follow one another as a user's do.
+    """
+    out = {name: (0.0, [], fn(trials[0]), []) for name, fn in methods.items()}
+    for block in np.array_split(np.arange(1, len(trials)), rounds):
+        for name, fn in methods.items():
+            times, ests = out[name][1], out[name][3]
+            for i in block.tolist():
+                t0 = time.perf_counter()
+                est = fn(trials[i])
+                times.append(time.perf_counter() - t0)
+                ests.append(est)
+    return {name: (first, np.array(times), est, ests)
+            for name, (first, times, est, ests) in out.items()}
+
+
 def _diagnostics_time(ests):
     """Median wall time of the first read of ``est.diagnostics`` (s), or NaN."""
     out = []
@@ -111,6 +135,7 @@ def main(argv=None):
     parser.add_argument("--trials", type=int, default=200)
     parser.add_argument("--batch", type=int, default=20000)
     parser.add_argument("--object", default="l_bar")
+    parser.add_argument("--rounds", type=int, default=10)
     args = parser.parse_args(argv)
     rng = np.random.default_rng(0)
     grasps = paper_grasps(args.object)
@@ -131,17 +156,19 @@ def main(argv=None):
               for f in (casadi_expressions.exact_function(len(grasps)),
                         casadi_backend.solve_function(len(grasps)))]
     compile_s = time.perf_counter() - t0
+    methods = {"scipy least_squares": scipy_baseline, **estimator.METHODS,
+               # The other GTSAM formulation: a Python CustomFactor per grasp.
+               "gtsam custom factors": lambda obs: estimator.estimate_gtsam(
+                   obs, grasp_factors="custom")}
+    first_calls["gtsam custom factors"] = time_method(methods["gtsam custom factors"],
+                                                      trials[:1])[0]
     # Every method's warm calls on trials 1..N; its first call was on trial 0 above.
-    results = {"scipy least_squares": time_method(scipy_baseline, trials)}
-    for name in estimator.METHODS:
-        results[name] = time_method(estimator.METHODS[name], trials)
-    # The other GTSAM formulation: a Python CustomFactor per grasp.
-    results["gtsam custom factors"] = time_method(
-        lambda obs: estimator.estimate_gtsam(obs, grasp_factors="custom"), trials)
+    results = time_in_rounds(methods, trials, args.rounds)
     base = float(np.median(results["scipy least_squares"][1]))
     ref = results["scipy least_squares"][2]
-    print(f"{args.object}, {len(grasps)} grasps, {args.trials} warm calls each (median), "
-          f"first call separately; {os.cpu_count()} cores, one process; CasADi functions "
+    print(f"{args.object}, {len(grasps)} grasps, {args.trials} warm calls each (median) in "
+          f"{args.rounds} rounds, first call separately; {os.cpu_count()} cores, one process; "
+          "CasADi functions "
           f"{'compiled to C' if all(native) else 'in the virtual machine'} (waited "
           f"{compile_s:.2f} s for them)")
     print(f"{'method':<20} {'first ms':>9} {'warm µs':>9} {'x scipy':>8} {'diag µs':>8} "

@@ -276,10 +276,11 @@ def exact_function(n: int) -> ca.Function:
     Inputs as :func:`stacked_function` (``T_og``, ``T_rg``, ``w``). Outputs: ``T`` ``(4, 4)``,
     ``r`` ``(3 n,)`` the whitened residuals there, ``change`` the last change of the polar
     iteration (:func:`exact_start_expr`), the numbers of the unit and symmetry tests, ``sep``
-    and ``agree`` (:func:`check_outputs_expr`), and ``xi`` ``(6, n)``: per grasp
+    and ``agree`` (:func:`check_outputs_expr`), ``xi`` ``(6, n)``: per grasp
     ``log(inv(T) T_rg_k inv(T_og_k))``, the pose that makes grasp ``k`` exact relative to
-    ``T`` (GTSAM's ``Logmap``). Once compiled, the checks of every estimate run in the call that
-    also gives the start (:func:`estimator.geometry.check_observations`).
+    ``T`` (GTSAM's ``Logmap``), and ``cost``, half the squared residual. Once compiled, the
+    checks of every estimate run in the call that also gives the start
+    (:func:`estimator.geometry.check_observations`).
     """
     T_og = ca.SX.sym("T_og", 4, 4 * n)
     T_rg = ca.SX.sym("T_rg", 4, 4 * n)
@@ -300,8 +301,9 @@ def exact_function(n: int) -> ca.Function:
         p_m = p_rg - R_m @ p_og
         twists.append(se3_log(R.T @ R_m, R.T @ (p_m - p)))
     return ca.Function(f"grasp_exact_{n}", [T_og, T_rg, w],
-                       [T, r, change, sep, agree, ca.horzcat(*twists)],
-                       ["T_og", "T_rg", "w"], ["T", "r", "change", "sep", "agree", "xi"])
+                       [T, r, change, sep, agree, ca.horzcat(*twists), 0.5 * ca.sumsqr(r)],
+                       ["T_og", "T_rg", "w"],
+                       ["T", "r", "change", "sep", "agree", "xi", "cost"])
 
 
 _EXACT: dict[int, StackEvaluator] = {}

@@ -110,7 +110,7 @@ def exact_start(observations: Sequence[GraspObservation]) -> tuple[float, np.nda
     out = getattr(getattr(observations, "stack", None), "exact", None)
     if out is None or not out[2][0] < _POLAR_DONE:
         return None
-    return 0.5 * float(out[1] @ out[1]), out[5].reshape(-1, 6)
+    return float(out[6][0]), out[5].reshape(-1, 6)
 
 
 def exact_pose(

@@ -440,7 +440,7 @@ def estimate_gtsam(
 
     t0 = time.perf_counter()
     weights = None
-    solved = None  # Gauss-Newton's (values, steps, last step, [A | b]) when it ran
+    solved = None  # Gauss-Newton's (values, steps, last step, A, b, cost) when it ran
     extra: dict[str, object] = {}
     fac, J0 = grasp_factors, problem.information_jacobian
     if robust == "gnc":
@@ -485,7 +485,7 @@ def estimate_gtsam(
             solved = _gauss_newton(_graph(obs, pr, factors=fac, J0=J0), T0,
                                    min(max_iterations, GAUSS_NEWTON_STEPS))
         if solved is not None:
-            values, iterations, delta, A, b = solved
+            values, iterations, delta, A, b, cost = solved
             extra["polish_step"] = delta
         else:
             graph = _graph(obs, pr, robust=robust, threshold=threshold, factors=fac, J0=J0)
@@ -522,7 +522,8 @@ def estimate_gtsam(
         rows = 6 if fac == "pose3" else 3  # a PriorFactorPose3 has three zero rows
         n_kept = len(obs)
         residuals = -b[: rows * n_kept].reshape(n_kept, rows)[:, :3]
-        cost = 0.5 * float(b @ b)
+        if solved is None:
+            cost = 0.5 * float(b @ b)
     stack = getattr(obs, "stack", None)
     covariance = scaled_covariance(A, normal_equations=pr is None and stack is not None
                                    and stack.plan.well_conditioned)
@@ -576,7 +577,7 @@ _IDENTITY.insert(_KEY, gtsam.Pose3())
 def _gauss_newton(
     graph: gtsam.NonlinearFactorGraph, T_start: np.ndarray | None, steps: int,
     start_cost: float | None = None,
-) -> tuple[gtsam.Values, int, np.ndarray, np.ndarray, np.ndarray] | None:
+) -> tuple[gtsam.Values, int, np.ndarray, np.ndarray, np.ndarray, float] | None:
     """Undamped Gauss-Newton on ``graph`` from ``T_start`` (``None``: the identity).
 
     Accepted when a step falls below :data:`STEP_TOL` (a stationary point) at a cost no larger
@@ -584,10 +585,11 @@ def _gauss_newton(
     cost is read from the last linearisation, so no step evaluates it.
 
     Returns:
-        ``(values, steps, last step, A, b)``: the solution, the steps taken, the last (below
-        :data:`STEP_TOL`) step, and the whitened Jacobian and minus the whitened error at the
+        ``(values, steps, last step, A, b, cost)``: the solution, the steps taken, the last
+        (below :data:`STEP_TOL`) step, the whitened Jacobian and minus the whitened error at the
         solution (the last linearisation, taken that step before: its Jacobian is the
-        solution's to first order in the step, and ``b`` is moved by ``A @ step``). ``None`` if
+        solution's to first order in the step, and ``b`` is moved by ``A @ step``), and half the
+        squared error there. ``None`` if
         no step fell below :data:`STEP_TOL` within ``steps`` or the cost grew (the caller then
         runs Levenberg-Marquardt).
     """
@@ -608,7 +610,8 @@ def _gauss_newton(
             b = Ab[:, 6] - A @ step
             # Rounding of the two costs (1e-16 relative) must not send a noise-free estimate,
             # whose costs are both ~1e-30, to Levenberg-Marquardt.
-            if not 0.5 * float(b @ b) <= start_cost * (1.0 + 1e-9) + 1e-24:
+            cost = 0.5 * float(b @ b)
+            if not cost <= start_cost * (1.0 + 1e-9) + 1e-24:
                 return None
-            return values, it, step, A, b
+            return values, it, step, A, b, cost
     return None

@@ -153,7 +153,10 @@ def compiled_checks(monkeypatch):
     evaluators = {}
     for n in (3, 4):
         f = casadi_expressions.exact_function(n)
+        # Decided while compilation was off, or built by an earlier test: decide again (a
+        # library built before is then loaded from the cache).
         monkeypatch.delitem(casadi_compile._ready, f.name(), raising=False)
+        monkeypatch.delitem(casadi_compile._threads, f.name(), raising=False)
         monkeypatch.delitem(casadi_expressions._EXACT, n, raising=False)
         monkeypatch.delitem(EXACT_CHECKS, n, raising=False)
         if casadi_compile.wait_compiled(f, timeout=600) is None:
