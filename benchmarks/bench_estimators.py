@@ -6,20 +6,22 @@ written the way a user would (GTSAM's ``Pose3.Logmap`` per grasp, as this librar
 computed before issue 14, frozen here so that the baseline does not move with the library),
 parameterised by a body perturbation ``xi`` around the exact closed form, ``T = T0 @ exp(xi)``,
 Jacobian ``J_body(T) @ ExpmapDerivative(xi)``. The closed form it starts from (the library's
-``estimate_exact``) is included in its time. First calls (imports, CasADi function
-construction) are reported separately; then the benchmark waits until the CasADi functions
-that ``exact`` and ``casadi`` evaluate are compiled to C (:mod:`estimator.casadi_compile`:
-loaded from the on-disk cache if an earlier run compiled them, else compiled now, which the
-first line reports), so that warm calls run the compiled code; ``REGRASP_CASADI_COMPILE=0``
-measures CasADi's virtual machine instead. Warm times are medians over repeated calls
-(``--trials``, 200 by default), each on its own freshly simulated trial (nothing measured is
-repeated), all measured in one run, in ``--rounds`` rounds (10 by default): each round runs
-every method, one after the other, on its share of the trials, so that a change of the
-machine's speed during the run reaches every method alike. What depends only on the plan (the
-planned jaw poses and sigmas, :mod:`estimator.grasp_stack`) is cached by content from the first
-call on, as it is for any user executing a plan many times. The optimised methods compute their
-covariance on every call; their diagnostics are computed on first access, timed separately (the
-``diag µs`` column: reading ``est.diagnostics`` once).
+``estimate_exact``) is included in its time. First calls (imports, CasADi function construction)
+are reported separately; then the benchmark waits until the CasADi functions that ``exact``,
+``casadi`` and ``gtsam`` evaluate (gtsam: the closed-form start with the checks, and the
+residuals and covariance at the solution,
+:func:`estimator.casadi_expressions.linearised_function`) are compiled to C
+(:mod:`estimator.casadi_compile`: loaded from the on-disk cache if an earlier run compiled them,
+else compiled now, which the first line reports), so that warm calls run the compiled code;
+``REGRASP_CASADI_COMPILE=0`` measures CasADi's virtual machine instead. Warm times are medians
+over repeated calls (``--trials``, 200 by default), each on its own freshly simulated trial
+(nothing measured is repeated), all measured in one run, in ``--rounds`` rounds (10 by default):
+each round runs every method, one after the other, on its share of the trials, so that a change
+of the machine's speed during the run reaches every method alike. What depends only on the plan
+(the planned jaw poses and sigmas, :mod:`estimator.grasp_stack`) is cached by content from the
+first call on, as it is for any user executing a plan many times. The optimised methods compute
+their covariance on every call; their diagnostics are computed on first access, timed separately
+(the ``diag µs`` column: reading ``est.diagnostics`` once).
 
 A second table splits the warm time of the optimised methods into the phases they record in
 ``est.timings`` (gtsam with both grasp-factor formulations, ``grasp_factors="pose3"``, the
@@ -154,7 +156,8 @@ def main(argv=None):
     t0 = time.perf_counter()
     native = [casadi_compile.wait_compiled(f) is not None
               for f in (casadi_expressions.exact_function(len(grasps)),
-                        casadi_backend.solve_function(len(grasps)))]
+                        casadi_backend.solve_function(len(grasps)),
+                        casadi_expressions.linearised_function(len(grasps)))]
     compile_s = time.perf_counter() - t0
     methods = {"scipy least_squares": scipy_baseline, **estimator.METHODS,
                # The other GTSAM formulation: a Python CustomFactor per grasp.

@@ -28,12 +28,15 @@ from estimator.types import GraspObservation
 
 __all__ = [
     "POLAR_STEPS",
+    "BufferEvaluator",
     "StackEvaluator",
     "check_outputs_expr",
     "exact_evaluator",
     "exact_function",
     "exact_start_expr",
     "grasp_residual_expr",
+    "linearised_evaluator",
+    "linearised_function",
     "se3_exp",
     "se3_log",
     "stacked_function",
@@ -180,29 +183,26 @@ def exact_start_expr(
 
 
 
-class StackEvaluator:
-    """A function of the grasps ``(T_og (4, 4 n), T_rg (4, 4 n), w (3, n))`` on a grasp stack.
+class BufferEvaluator:
+    """A CasADi function evaluated in place on numpy memory, compiled once that is ready.
 
     CasADi's ordinary call converts every argument and result between numpy and ``DM`` (tens
     of µs for three grasps, more than the evaluation); a ``FunctionBuffer`` evaluates on numpy
-    memory in place. The planned inputs are copied once per plan. Evaluated by CasADi's
-    virtual machine until the compiled twin of the function is ready
-    (:func:`estimator.casadi_compile.compiled`), then by the compiled code, on the same arrays.
-    One per function and process; a lock serialises the calls (threads share the buffers).
+    memory in place. Evaluated by CasADi's virtual machine until the compiled twin of the
+    function is ready (:func:`estimator.casadi_compile.compiled`), then by the compiled code,
+    on the same arrays. One per function and process; a lock serialises the calls (threads
+    share the buffers).
 
     Args:
-        function: The function; its outputs are dense.
-        n: Number of grasps.
+        function: The function; its inputs and outputs are dense.
     """
 
-    def __init__(self, function: ca.Function, n: int) -> None:
+    def __init__(self, function: ca.Function) -> None:
         self._function = function
-        self._in = [np.zeros(16 * n), np.zeros(16 * n), np.zeros(3 * n)]
+        self._in = [np.zeros(function.nnz_in(i)) for i in range(function.n_in())]
         self._out = [np.zeros(function.nnz_out(i)) for i in range(function.n_out())]
         self._buffer, self._eval = self._bind(function)
         self._compiled = False
-        self._n = n
-        self._plan: object = None
         self._lock = threading.Lock()
 
     def _bind(self, function: ca.Function) -> tuple:
@@ -227,7 +227,38 @@ class StackEvaluator:
                     self._compiled = True
         return self._compiled
 
-    def __call__(self, observations: Sequence[GraspObservation]) -> list[np.ndarray]:
+    def __call__(self, *args: np.ndarray) -> list[np.ndarray]:
+        """The outputs on the inputs ``args`` (1-D or 2-D arrays in the function's shapes).
+
+        Each output is a dense column-major 1-D array (a copy: the caller's own).
+        """
+        if not self._compiled:
+            self._bind_native()
+        with self._lock:
+            for buffer, a in zip(self._in, args, strict=True):
+                buffer.reshape(a.shape[::-1])[...] = a.T  # column-major
+            self._eval()
+            return [a.copy() for a in self._out]
+
+
+class StackEvaluator(BufferEvaluator):
+    """A function of the grasps ``(T_og (4, 4 n), T_rg (4, 4 n), w (3, n))`` on a grasp stack.
+
+    A :class:`BufferEvaluator` whose planned inputs are copied once per plan.
+
+    Args:
+        function: The function; its outputs are dense.
+        n: Number of grasps.
+    """
+
+    def __init__(self, function: ca.Function, n: int) -> None:
+        super().__init__(function)
+        self._n = n
+        self._plan: object = None
+
+    def __call__(  # type: ignore[override]
+        self, observations: Sequence[GraspObservation]
+    ) -> list[np.ndarray]:
         """The outputs, each a dense column-major 1-D array (a copy: the caller's own)."""
         stack = grasp_stack(observations)
         return self.evaluate(stack.plan, stack.T_ref_grasp)
@@ -304,6 +335,43 @@ def exact_function(n: int) -> ca.Function:
                        [T, r, change, sep, agree, ca.horzcat(*twists), 0.5 * ca.sumsqr(r)],
                        ["T_og", "T_rg", "w"],
                        ["T", "r", "change", "sep", "agree", "xi", "cost"])
+
+
+@functools.cache
+def linearised_function(n: int) -> ca.Function:
+    """Residuals, cost and covariance at a Gauss–Newton solution of ``n`` Pose3 prior factors.
+
+    Inputs: ``Ab`` ``(6 n, 7)``, the augmented whitened Jacobian ``[A | b]`` of the last
+    linearisation (GTSAM's ``augmentedJacobian``: one 6-row block per ``PriorFactorPose3``,
+    whose last three rows carry no information), and ``dx`` ``(6,)``, the step taken from there
+    to the solution. At the solution ``b`` is ``b - A dx`` (exact to first order in the step,
+    below rounding after a converged step). Outputs: ``r`` ``(3 n,)`` minus the first three rows
+    of every block (the whitened grasp residuals), ``cost`` half the squared error, and ``C``
+    ``(6, 6)`` ``inv(A^T A)`` from the column-scaled normal equations (valid for a well-
+    conditioned plan, :attr:`estimator.grasp_stack.PlannedGeometry.well_conditioned`).
+    """
+    Ab = ca.SX.sym("Ab", 6 * n, 7)
+    dx = ca.SX.sym("dx", 6)
+    A = Ab[:, :6]
+    b = Ab[:, 6] - A @ dx
+    r = ca.vertcat(*(-b[6 * k : 6 * k + 3] for k in range(n)))
+    H = A.T @ A
+    d = 1 / ca.sqrt(ca.diag(H))
+    D = d @ d.T
+    C = ca.inv(H * D) * D
+    return ca.Function(f"grasp_linearised_{n}", [Ab, dx], [r, 0.5 * ca.sumsqr(b), 0.5 * (C + C.T)],
+                       ["Ab", "dx"], ["r", "cost", "C"])
+
+
+_LINEARISED: dict[int, BufferEvaluator] = {}
+
+
+def linearised_evaluator(n: int) -> BufferEvaluator:
+    """The :class:`BufferEvaluator` of :func:`linearised_function`, one per number of grasps."""
+    evaluator = _LINEARISED.get(n)
+    if evaluator is None:
+        evaluator = _LINEARISED[n] = BufferEvaluator(linearised_function(n))
+    return evaluator
 
 
 _EXACT: dict[int, StackEvaluator] = {}

@@ -27,7 +27,11 @@ kept if it ends at a cost no larger than ``T0``'s (else LM runs). With ``"pose3"
 solves for ``inv(T0) X`` (priors at ``inv(T0) M``, the same errors and body Jacobians) from the
 identity, so that no ``Values`` is built per call; when the checks evaluated the compiled closed
 form (:func:`estimator.closed_form.exact_start`), the priors are the exponentials of the
-logarithms it computed, and its cost at ``T0`` is the start's.
+logarithms it computed, and its cost at ``T0`` is the start's. The residuals, cost and marginal
+covariance at the solution come from the last linearisation (:func:`_at_solution`): for a
+well-conditioned plan, its products and the 6 x 6 inverse of the column-scaled normal equations
+run in one compiled CasADi function once it is built in the background
+(:func:`estimator.casadi_expressions.linearised_function`), in numpy and LAPACK before.
 """
 
 from __future__ import annotations
@@ -36,6 +40,7 @@ import functools
 import math
 import time
 from collections.abc import Sequence
+from typing import NamedTuple
 
 import gtsam
 import numpy as np
@@ -437,6 +442,8 @@ def estimate_gtsam(
                       min_angle_deg=min_angle_deg, confidence=confidence,
                       max_iterations=max_iterations)
     obs, pr, T0 = problem.observations, problem.prior, problem.T_start
+    stack = getattr(obs, "stack", None)
+    normal_equations = pr is None and stack is not None and stack.plan.well_conditioned
 
     t0 = time.perf_counter()
     weights = None
@@ -480,12 +487,14 @@ def estimate_gtsam(
             graph = _graph(obs, pr, factors=fac, J0=J0, T_start=T0,
                            twists=None if start is None else start[1])
             solved = _gauss_newton(graph, None, min(max_iterations, GAUSS_NEWTON_STEPS),
-                                   None if start is None else start[0])
+                                   None if start is None else start[0],
+                                   normal_equations=normal_equations, n=len(obs))
         elif robust is None and pr is None and initial is None:
             solved = _gauss_newton(_graph(obs, pr, factors=fac, J0=J0), T0,
-                                   min(max_iterations, GAUSS_NEWTON_STEPS))
+                                   min(max_iterations, GAUSS_NEWTON_STEPS), rows=3,
+                                   normal_equations=normal_equations, n=len(obs))
         if solved is not None:
-            values, iterations, delta, A, b, cost = solved
+            values, iterations, delta, at = solved
             extra["polish_step"] = delta
         else:
             graph = _graph(obs, pr, robust=robust, threshold=threshold, factors=fac, J0=J0)
@@ -508,25 +517,17 @@ def estimate_gtsam(
     if solved is not None and fac == "pose3":
         T = T0 @ T  # the solve was of inv(T0) X
     t_solved = time.perf_counter()
-    # The graph linearised at the solution: its whitened Jacobian is the information of the one
-    # variable, whose inverse is GTSAM's marginal covariance (gtsam.Marginals); b is minus the
-    # whitened error, so the grasp residuals are its first rows per factor. After Gauss-Newton,
-    # the last linearisation is a step below STEP_TOL (1e-12) from the solution: its Jacobian
-    # is the solution's to that order, and b moved by A @ step exactly to first order (the
-    # second-order term, ~1e-24, is below rounding). That saves linearising once more.
     if solved is None:
-        Ab = graph.linearize(values).augmentedJacobian()
-        A, b = Ab[:, :6], Ab[:, 6]
+        at = _at_solution(graph.linearize(values).augmentedJacobian(), _ZERO_STEP,
+                          6 if fac == "pose3" else 3, normal_equations,
+                          len(obs) if robust is None else None)
+    else:
+        t_solved -= at.seconds  # computed in the solve: timed as the covariance phase
+    covariance = at.covariance
     residuals = None
     if robust is None:
-        rows = 6 if fac == "pose3" else 3  # a PriorFactorPose3 has three zero rows
-        n_kept = len(obs)
-        residuals = -b[: rows * n_kept].reshape(n_kept, rows)[:, :3]
-        if solved is None:
-            cost = 0.5 * float(b @ b)
-    stack = getattr(obs, "stack", None)
-    covariance = scaled_covariance(A, normal_equations=pr is None and stack is not None
-                                   and stack.plan.well_conditioned)
+        residuals = at.residuals
+        cost = at.cost
     return finish_estimate(
         problem, T, method="gtsam", iterations=iterations,
         times=(t_start, t0, t_solved), confidence=confidence, rank_tol=rank_tol,
@@ -572,26 +573,34 @@ def _linear_step(
 #: (``retract`` returns new ``Values``).
 _IDENTITY = gtsam.Values()
 _IDENTITY.insert(_KEY, gtsam.Pose3())
+_ZERO_STEP = (0.0,) * 6
 
 
 def _gauss_newton(
     graph: gtsam.NonlinearFactorGraph, T_start: np.ndarray | None, steps: int,
-    start_cost: float | None = None,
-) -> tuple[gtsam.Values, int, np.ndarray, np.ndarray, np.ndarray, float] | None:
+    start_cost: float | None = None, *, rows: int = 6, normal_equations: bool = False,
+    n: int | None = None,
+) -> tuple[gtsam.Values, int, np.ndarray, _AtSolution] | None:
     """Undamped Gauss-Newton on ``graph`` from ``T_start`` (``None``: the identity).
 
     Accepted when a step falls below :data:`STEP_TOL` (a stationary point) at a cost no larger
     than the start's (``start_cost`` if the caller knows it, else ``graph.error`` there): the
     cost is read from the last linearisation, so no step evaluates it.
 
+    Args:
+        graph: One variable at ``_KEY``; its factors have ``rows`` rows each.
+        T_start: The start, or ``None`` for the identity.
+        steps: Most steps.
+        start_cost: The cost at the start, if known.
+        rows: Rows per factor (6 for ``PriorFactorPose3``, 3 for the custom factors).
+        normal_equations: Whether the covariance may come from the normal equations.
+        n: The number of grasp factors, whose residuals the result holds (:func:`_at_solution`).
+
     Returns:
-        ``(values, steps, last step, A, b, cost)``: the solution, the steps taken, the last
-        (below :data:`STEP_TOL`) step, the whitened Jacobian and minus the whitened error at the
-        solution (the last linearisation, taken that step before: its Jacobian is the
-        solution's to first order in the step, and ``b`` is moved by ``A @ step``), and half the
-        squared error there. ``None`` if
-        no step fell below :data:`STEP_TOL` within ``steps`` or the cost grew (the caller then
-        runs Levenberg-Marquardt).
+        ``(values, steps, last step, at)``: the solution, the steps taken, the last (below
+        :data:`STEP_TOL`) step and :class:`_AtSolution` from the last linearisation, taken that
+        step before. ``None`` if no step fell below :data:`STEP_TOL` within ``steps`` or the
+        cost grew (the caller then runs Levenberg-Marquardt).
     """
     if T_start is None:
         values = _IDENTITY
@@ -604,14 +613,72 @@ def _gauss_newton(
         delta, linear, dx = _linear_step(graph, values)
         values = values.retract(delta)
         if max(map(abs, dx)) < STEP_TOL:
-            Ab = linear.augmentedJacobian()
-            step = np.array(dx)
-            A = Ab[:, :6]
-            b = Ab[:, 6] - A @ step
+            at = _at_solution(linear.augmentedJacobian(), dx, rows, normal_equations, n)
             # Rounding of the two costs (1e-16 relative) must not send a noise-free estimate,
             # whose costs are both ~1e-30, to Levenberg-Marquardt.
-            cost = 0.5 * float(b @ b)
-            if not cost <= start_cost * (1.0 + 1e-9) + 1e-24:
+            if not at.cost <= start_cost * (1.0 + 1e-9) + 1e-24:
                 return None
-            return values, it, step, A, b, cost
+            return values, it, np.array(dx), at
     return None
+
+
+class _AtSolution(NamedTuple):
+    """What the last linearisation gives at the solution (:func:`_at_solution`)."""
+
+    residuals: np.ndarray | None  # (n, 3) whitened grasp residuals
+    cost: float  # half the squared whitened error
+    covariance: np.ndarray  # (6, 6) inv(A^T A), body [omega, v]
+    seconds: float  # wall time of this computation
+
+
+def _at_solution(
+    Ab: np.ndarray, dx: Sequence[float], rows: int, normal_equations: bool, n: int | None
+) -> _AtSolution:
+    """Residuals, cost and covariance from a linearisation ``[A | b]`` a step ``dx`` away.
+
+    ``Ab`` has ``rows`` rows per grasp factor, the ``n`` grasps first (``None``: the residuals
+    are not wanted, and are ``None``), then a prior's six if there is one.
+
+    The graph linearised at the solution: its whitened Jacobian is the information of the one
+    variable, whose inverse is GTSAM's marginal covariance (``gtsam.Marginals``); ``b`` is minus
+    the whitened error, so the grasp residuals are its first rows per factor. A linearisation
+    a Gauss-Newton step below :data:`STEP_TOL` from the solution has the solution's Jacobian to
+    that order, and its ``b`` moves by ``A @ dx`` exactly to first order (the second-order
+    term, ~1e-24, is below rounding): that saves linearising once more. For ``PriorFactorPose3``
+    factors of a well-conditioned plan the products and the 6 x 6 inverse run in one compiled
+    function when it is ready (:func:`estimator.casadi_expressions.linearised_function`, the
+    same column-scaled normal equations), else in numpy.
+    """
+    t0 = time.perf_counter()
+    if rows == 6 and normal_equations and n is not None and len(Ab) == 6 * n and (
+            3 <= n <= _COMPILED_MAX):
+        evaluator = _linearised_evaluator(n)
+        if evaluator is not None:
+            r, cost, C = evaluator(Ab, np.asarray(dx))
+            return _AtSolution(r.reshape(n, 3), float(cost[0]), C.reshape(6, 6),
+                               time.perf_counter() - t0)
+    A = Ab[:, :6]
+    b = Ab[:, 6] - A @ np.asarray(dx)
+    residuals = None if n is None else -b[: rows * n].reshape(n, rows)[:, :3]
+    return _AtSolution(residuals, 0.5 * float(b @ b),
+                       scaled_covariance(A, normal_equations=normal_equations),
+                       time.perf_counter() - t0)
+
+
+#: Largest number of grasps whose solution quantities the compiled function computes.
+_COMPILED_MAX = 8
+_LINEARISED: dict[int, object] = {}
+
+
+def _linearised_evaluator(n: int) -> object | None:
+    """:func:`estimator.casadi_expressions.linearised_evaluator` once compiled, else ``None``.
+
+    Compiled in the background on first use (:mod:`estimator.casadi_compile`); in CasADi's
+    virtual machine it would be slower than numpy, so it is not used until then.
+    """
+    evaluator = _LINEARISED.get(n)
+    if evaluator is None:
+        from estimator.casadi_expressions import linearised_evaluator
+
+        evaluator = _LINEARISED[n] = linearised_evaluator(n)
+    return evaluator if evaluator.native else None  # type: ignore[attr-defined]

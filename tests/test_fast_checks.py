@@ -163,6 +163,15 @@ def compiled_checks(monkeypatch):
             pytest.skip("no C compiler: the checks run in Python only")
         evaluators[n] = casadi_expressions.exact_evaluator(n)
         assert evaluators[n].native
+    # The solution quantities of gtsam's Gauss-Newton (estimator.gtsam_backend._at_solution).
+    from estimator import gtsam_backend
+
+    f = casadi_expressions.linearised_function(3)
+    monkeypatch.delitem(casadi_compile._ready, f.name(), raising=False)
+    monkeypatch.delitem(casadi_compile._threads, f.name(), raising=False)
+    monkeypatch.delitem(casadi_expressions._LINEARISED, 3, raising=False)
+    monkeypatch.delitem(gtsam_backend._LINEARISED, 3, raising=False)
+    assert casadi_compile.wait_compiled(f, timeout=600) is not None
     return EXACT_CHECKS, evaluators
 
 
@@ -231,6 +240,28 @@ def test_gtsam_from_the_compiled_checks_equals_gtsam_from_the_python_checks(comp
                                    atol=1e-12 * np.abs(python.covariance).max())
         assert fused.iterations == python.iterations
         assert cost == pytest.approx(0.5 * np.sum(estimator.estimate_exact(checked).residuals**2))
+
+
+def test_the_compiled_solution_quantities_equal_numpys(compiled_checks, monkeypatch):
+    from estimator import gtsam_backend
+
+    rng = np.random.default_rng(2035)
+    assert gtsam_backend._linearised_evaluator(3) is not None
+    for _ in range(200):
+        A = np.zeros((18, 6))
+        for k in range(3):  # a PriorFactorPose3 block: three rows of information, three zero
+            A[6 * k : 6 * k + 3] = rng.normal(size=(3, 6)) * 10.0 ** rng.uniform(1, 4, size=6)
+        Ab = np.column_stack([A, rng.normal(size=18)])
+        dx = rng.normal(size=6) * 1e-13
+        compiled = gtsam_backend._at_solution(Ab, dx, 6, True, 3)
+        with monkeypatch.context() as m:
+            m.setattr(gtsam_backend, "_linearised_evaluator", lambda n: None)
+            numpy = gtsam_backend._at_solution(Ab, dx, 6, True, 3)
+        np.testing.assert_allclose(compiled.residuals, numpy.residuals, rtol=1e-14, atol=1e-15)
+        assert compiled.cost == pytest.approx(numpy.cost, rel=1e-13)
+        assert np.array_equal(compiled.covariance, compiled.covariance.T)
+        np.testing.assert_allclose(compiled.covariance, numpy.covariance,
+                                   atol=1e-12 * np.abs(numpy.covariance).max())
 
 
 # --- the checks on stacked arrays and the plan cache -----------------------------------------
