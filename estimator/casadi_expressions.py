@@ -200,7 +200,11 @@ class BufferEvaluator:
     def __init__(self, function: ca.Function) -> None:
         self._function = function
         self._in = [np.zeros(function.nnz_in(i)) for i in range(function.n_in())]
-        self._out = [np.zeros(function.nnz_out(i)) for i in range(function.n_out())]
+        # The outputs side by side in one array: a call copies it once and hands out views.
+        ends = np.cumsum([function.nnz_out(i) for i in range(function.n_out())]).tolist()
+        self._slices = [slice(a, b) for a, b in zip([0, *ends[:-1]], ends, strict=True)]
+        self._flat = np.zeros(ends[-1])
+        self._out = [self._flat[k] for k in self._slices]
         self._buffer, self._eval = self._bind(function)
         self._compiled = False
         self._lock = threading.Lock()
@@ -230,7 +234,8 @@ class BufferEvaluator:
     def __call__(self, *args: np.ndarray) -> list[np.ndarray]:
         """The outputs on the inputs ``args`` (1-D or 2-D arrays in the function's shapes).
 
-        Each output is a dense column-major 1-D array (a copy: the caller's own).
+        Each output is a dense column-major 1-D array, a view of one copy that is the caller's
+        own.
         """
         if not self._compiled:
             self._bind_native()
@@ -238,7 +243,11 @@ class BufferEvaluator:
             for buffer, a in zip(self._in, args, strict=True):
                 buffer.reshape(a.shape[::-1])[...] = a.T  # column-major
             self._eval()
-            return [a.copy() for a in self._out]
+            return self._results()
+
+    def _results(self) -> list[np.ndarray]:
+        flat = self._flat.copy()
+        return [flat[k] for k in self._slices]
 
 
 class StackEvaluator(BufferEvaluator):
@@ -276,7 +285,7 @@ class StackEvaluator(BufferEvaluator):
                 self._plan = plan
             self._in[1].reshape(n, 4, 4)[...] = T_ref_grasp.transpose(0, 2, 1)
             self._eval()
-            return [a.copy() for a in self._out]
+            return self._results()
 
 
 def check_outputs_expr(T_og: ca.SX, T_rg: ca.SX, n: int) -> tuple[ca.SX, ca.SX]:

@@ -86,7 +86,8 @@ class _GraspFactorError:
             return self._w * gtsam.Pose3.Logmap(E)[_PINNED]
         J_log = np.empty((6, 6), order="F")
         e = gtsam.Pose3.Logmap(E, J_log)
-        H[0] = -self._w[:, None] * (J_log @ self._grasp_ref.compose(X).AdjointMap())[_PINNED]
+        # ndarray.dot, not @: the matmul ufunc costs several times as much on a 6 x 6.
+        H[0] = -self._w[:, None] * J_log.dot(self._grasp_ref.compose(X).AdjointMap())[_PINNED]
         return self._w * e[_PINNED]
 
 
@@ -515,7 +516,9 @@ def estimate_gtsam(
         iterations += 1  # the polishing step is a Gauss-Newton iteration too
     T = values.atPose3(_KEY).matrix()
     if solved is not None and fac == "pose3":
-        T = T0 @ T  # the solve was of inv(T0) X
+        # The solve was of inv(T0) X. ndarray.dot: numpy's matmul ufunc costs four times as
+        # much on a 4 x 4 (2.4 against 0.6 µs).
+        T = T0.dot(T)
     t_solved = time.perf_counter()
     if solved is None:
         at = _at_solution(graph.linearize(values).augmentedJacobian(), _ZERO_STEP,
