@@ -28,8 +28,10 @@ jaw poses, and ``docs/uncertainty.md`` compares it with MuJoCo.
 Checks per sample (:func:`step_check`): the fingers, open at the approach width and swept from
 the approach distance to the grasp, and the gripper body at the grasp, clear the object at its
 sampled pose (nothing is hit before the pads close); both pads, after conformance, keep at least
-``min_contact_fraction`` of their footprint on the intended facets; and in a handover the
-conformed receiving gripper clears the holding gripper. A step's success probability is the
+``min_contact_fraction`` of their footprint on the intended facets and, with a ``seat_margin``,
+lie flat on them (no part of the object stands out of a planned face into the closed finger,
+as an adjacent facet does past a concave edge); and in a handover the conformed receiving
+gripper clears the holding gripper. A step's success probability is the
 fraction of the belief's samples (that passed the earlier steps) passing it.
 """
 
@@ -174,7 +176,8 @@ class StepCheck:
     Attributes:
         ok: ``(N,) bool`` the sample passes every check of the step.
         approach_clear: ``(N,) bool`` fingers and body clear the object on the approach.
-        pads_on_faces: ``(N,) bool`` both conformed pads keep the contact fraction.
+        pads_on_faces: ``(N,) bool`` both conformed pads keep the contact fraction (and, with
+            the checker's ``seat_margin``, lie flat on their faces).
         grippers_clear: ``(N,) bool`` the conformed gripper clears the holding gripper.
         free: ``(N, 4, 4)`` the free part left by the grasp (input of the next step).
     """
@@ -198,11 +201,20 @@ class RobustChecker:
         approach_margin: Clearance, m, by which the open fingers' inner faces must pass the
             object on the approach (the check runs at the opening narrowed by twice this, never
             below the grasp width).
+        seat_margin: Growth, m, of each closed finger along the pad plane (jaw ``x`` and
+            ``z``) for the seat test of :meth:`pads_seated`: a sample whose conformed fingers,
+            so grown and moved ``seat_tolerance`` off their faces, touch the object fails
+            :meth:`pads_on_faces`. ``None``: no seat test (the contact fraction alone, which
+            accepts a pad whose corner rests on an adjacent facet past a concave edge).
+        seat_tolerance: How far, m, the object may stand out of a planned face's plane into
+            the closed finger (the finger boxes of the seat test stand this far off their
+            faces, so a face lying exactly in the pad plane does not read as touching).
     """
 
     def __init__(self, mesh: trimesh.Trimesh, gripper: HandE, *, approach_distance: float,
                  min_contact_fraction: float = 0.6, grid: int = 7,
-                 approach_margin: float = 0.0) -> None:
+                 approach_margin: float = 0.0, seat_margin: float | None = None,
+                 seat_tolerance: float = 2e-5) -> None:
         from planning.antipodal import facet_labels, make_ray_intersector
 
         if not (0.0 < min_contact_fraction <= 1.0):
@@ -210,9 +222,15 @@ class RobustChecker:
                               f"{min_contact_fraction!r}")
         if not (np.isfinite(approach_margin) and approach_margin >= 0):
             raise ConfigError(f"approach_margin must be >= 0 m, got {approach_margin!r}")
+        if seat_margin is not None and not (np.isfinite(seat_margin) and seat_margin >= 0):
+            raise ConfigError(f"seat_margin must be >= 0 m or None, got {seat_margin!r}")
+        if not (np.isfinite(seat_tolerance) and seat_tolerance > 0):
+            raise ConfigError(f"seat_tolerance must be > 0 m, got {seat_tolerance!r}")
         self.mesh, self.gripper = mesh, gripper
         self.approach_distance = float(approach_distance)
         self.approach_margin = float(approach_margin)
+        self.seat_margin = None if seat_margin is None else float(seat_margin)
+        self.seat_tolerance = float(seat_tolerance)
         self.min_contact_fraction = float(min_contact_fraction)
         self.rays = make_ray_intersector(mesh)
         self.facet_of = facet_labels(mesh)
@@ -225,6 +243,7 @@ class RobustChecker:
         a, b = np.meshgrid(cells * 0.5 * gripper.pad_width, cells * 0.5 * gripper.pad_height)
         self.cells = np.column_stack([a.ravel(), b.ravel()])
         self._boxes: dict[tuple[float, float], list[tuple[coal.Box, np.ndarray, float]]] = {}
+        self._seat_boxes: dict[float, list[tuple[coal.Box, np.ndarray]]] = {}
 
     def boxes(self, width: float, sweep: float) -> list[tuple[coal.Box, np.ndarray, float]]:
         """Gripper boxes in the grasp frame; the fingers swept back by ``sweep`` along ``-z``.
@@ -265,7 +284,8 @@ class RobustChecker:
         """``(N,) bool``: both pads of the conformed jaws keep the contact fraction on the faces.
 
         A ray from 1 mm outside each footprint cell, along the face's inward normal, must hit a
-        face of the facet the pad was planned on, within 0.5 mm of the pad plane.
+        face of the facet the pad was planned on, within 0.5 mm of the pad plane. With a
+        ``seat_margin``, the samples that pass must also pass :meth:`pads_seated`.
         """
         N, C = len(T_object_jaw), len(self.cells)
         frac = np.ones(N)
@@ -285,7 +305,58 @@ class RobustChecker:
                     good &= self.facet_of[tri] == face_facet[side]
                 hit[ray[good]] = True
             frac = np.minimum(frac, hit.reshape(N, C).mean(axis=1))
-        return frac >= self.min_contact_fraction - 1e-12
+        ok = frac >= self.min_contact_fraction - 1e-12
+        if self.seat_margin is not None and ok.any():
+            # Only the samples the grid passed: the seat test costs two coal queries each.
+            ok[ok] = self.pads_seated(grasp, T_object_jaw[ok])
+        return ok
+
+    def pads_seated(self, grasp: Grasp, T_object_jaw: np.ndarray) -> np.ndarray:
+        """``(N,) bool``: no part of the object stands out of a planned face into its finger.
+
+        The ray grid of :meth:`pads_on_faces` samples where the faces are, not what else the
+        pad meets: past a concave edge the adjacent facet rises out of the planned face's
+        plane, and a pad whose corner reaches over the edge rests on that facet and pivots
+        instead of lying flat (measured on the diamond L at 5 mm / 5 deg: grasp 3 by the inner
+        corner held the part 25.06-25.28 mm against 25.00 planned, ``OFF_FACE``, on four seeds
+        whose step the grid alone passed with probability 1). Each
+        finger box, closed at the grasp width, moved ``seat_tolerance`` off its face and grown
+        by ``seat_margin`` along jaw ``x`` and ``z`` (the conformed jaw's free directions,
+        where the executed offset differs from the sample), must not touch the object.
+
+        Without a ``seat_margin`` every sample passes.
+        """
+        ok = np.ones(len(T_object_jaw), dtype=bool)
+        if self.seat_margin is None:
+            return ok
+        req, res = coal.CollisionRequest(), coal.CollisionResult()
+        I3 = coal.Transform3s(np.eye(3), np.zeros(3))
+        boxes = self._seated_fingers(grasp.width)
+        for n, T in enumerate(T_object_jaw):
+            for shape, T_jaw_box in boxes:
+                res.clear()
+                if coal.collide(shape, _tf(T @ T_jaw_box), self.bvh, I3, req, res) > 0:
+                    ok[n] = False
+                    break
+        return ok
+
+    def _seated_fingers(self, width: float) -> list[tuple[coal.Box, np.ndarray]]:
+        """The finger boxes of :meth:`pads_seated` at grasp width ``width`` (memoised)."""
+        key = float(width)
+        if key not in self._seat_boxes:
+            out = []
+            for box in self.gripper.boxes(key):
+                if box.name == "body":
+                    continue
+                half = np.array(box.half_extents, dtype=float)
+                half[[0, 2]] += self.seat_margin
+                T = np.array(box.T_grasp_box, dtype=float)
+                # Off the face along the opening axis (outwards, whatever the stroke): a grasp
+                # at the full stroke must not read its flat faces as touching.
+                T[1, 3] += math.copysign(self.seat_tolerance, T[1, 3])
+                out.append((coal.Box(*(2.0 * half)), T))
+            self._seat_boxes[key] = out
+        return self._seat_boxes[key]
 
     def grippers_clear(self, T_object_jaw: np.ndarray, width: float,
                        T_object_holder: np.ndarray, width_holder: float) -> np.ndarray:

@@ -13,6 +13,7 @@ from planning.dual_arm import DualArmCell
 from planning.errors import ConfigError, UncertifiedPlanError
 from planning.handover import plan_handover
 from planning.plan import HandoverConfig
+from planning.shapes import extrude_profile
 from planning.types import Grasp
 from planning.uncertainty import (
     PlacementBelief,
@@ -126,6 +127,64 @@ def test_pads_off_their_faces_fail_the_contact_fraction(checker):
     delta = np.stack([se3.exp(np.array([0, 0, 0, 0, 0, dz])) for dz in (0.0, -0.005, -0.014)])
     res = step_check(checker, g, delta, 0.050)
     assert res.pads_on_faces.tolist() == [True, True, False]
+
+
+def _concave_step(rise_deg: float = 21.0):
+    """A 20 mm plate whose +y face folds out by ``rise_deg`` at z = 0, and a grasp beside it.
+
+    Profile (y, z), extruded 40 mm along x: the +y face is the plane y = 10 mm below z = 0 and
+    rises into +y above it (a concave edge, as the diamond L's inner corner). The grasp grips
+    y = -+10 mm from +x (jaw x = object z), its pads spanning z = -22.5..-1.5 mm: 1.5 mm short
+    of the edge.
+    """
+    t = math.tan(math.radians(rise_deg))
+    mesh = extrude_profile(np.array([[-0.01, -0.03], [0.01, -0.03], [0.01, 0.0],
+                                     [0.01 + 0.03 * t, 0.03], [-0.01, 0.03]]), 0.04)
+    n, c = mesh.face_normals, mesh.triangles_center
+    minus = int(np.flatnonzero(n[:, 1] < -0.999)[0])
+    plus = int(np.flatnonzero((n[:, 1] > 0.999) & (c[:, 2] < 0))[0])
+    T = np.eye(4)
+    T[:3, :3] = np.column_stack([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])
+    T[:3, 3] = [0.0, 0.0, -0.012]
+    return mesh, Grasp(T, 0.020, faces=(minus, plus))
+
+
+def test_the_seat_test_rejects_a_pad_that_reaches_past_a_concave_edge():
+    mesh, g = _concave_step()
+    # Free slides along jaw x (= object z): none, 4 mm over the edge, 4 mm away from it.
+    delta = np.tile(np.eye(4), (3, 1, 1))
+    delta[:, 0, 3] = [0.0, 0.004, -0.004]
+    bare = RobustChecker(mesh, HandE(), approach_distance=0.06)
+    seat = RobustChecker(mesh, HandE(), approach_distance=0.06, seat_margin=1e-3)
+    # The grid alone passes the pad whose corner rests on the rising facet: 6 of its 7
+    # columns of cells still hit the planned face (0.86 >= 0.6).
+    assert step_check(bare, g, delta, 0.032).pads_on_faces.tolist() == [True, True, True]
+    res = step_check(seat, g, delta, 0.032)
+    assert res.pads_on_faces.tolist() == [True, False, True]
+    assert res.ok.tolist() == [True, False, True]
+    assert seat.pads_seated(g, g.T_object_grasp @ delta).tolist() == [True, False, True]
+    # The margin reaches over the edge: 1 mm short of it (0.5 mm with the pad's 1.5 mm) fails.
+    near = np.eye(4)
+    near[0, 3] = 0.001
+    assert not seat.pads_seated(g, (g.T_object_grasp @ near)[None])[0]
+    assert bare.pads_seated(g, (g.T_object_grasp @ near)[None])[0]  # no margin: no test
+
+
+def test_the_seat_test_passes_pads_flat_on_their_faces(checker):
+    g = _top_grasp()
+    # The slides of the contact-fraction test above, on the L bar's flat faces.
+    delta = np.stack([se3.exp(np.array([0, 0, 0, 0, 0, dz])) for dz in (0.0, -0.005, -0.014)])
+    seat = RobustChecker(l_bar(), HandE(), approach_distance=0.06, seat_margin=1e-3)
+    assert seat.pads_seated(g, g.T_object_grasp @ delta).tolist() == [True, True, True]
+    assert step_check(seat, g, delta, 0.050).pads_on_faces.tolist() == [True, True, False]
+
+
+@pytest.mark.parametrize("bad", [{"seat_margin": -1e-3}, {"seat_margin": math.nan},
+                                 {"seat_tolerance": 0.0}, {"seat_tolerance": math.inf}])
+def test_bad_seat_parameters_are_named_errors(bad):
+    name = next(iter(bad))
+    with pytest.raises(ConfigError, match=name):
+        RobustChecker(l_bar(), HandE(), approach_distance=0.06, **bad)
 
 
 @pytest.fixture(scope="module")
