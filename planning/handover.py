@@ -679,7 +679,8 @@ def plan_handover(
         # The robust checks are about physical contact: the real gripper, not the inflated one.
         checker = RobustChecker(object_mesh, gripper, approach_distance=cfg.approach_distance,
                                 min_contact_fraction=cfg.min_contact_fraction,
-                                approach_margin=cfg.approach_margin)
+                                approach_margin=cfg.approach_margin,
+                                seat_margin=cfg.seat_margin, seat_tolerance=cfg.seat_tolerance)
     # The grasp order within each group is drawn once, so a second pass searches the same tree.
     shuffles = [[[g.grasps[i] for i in rng.permutation(len(g.grasps))] for g in t.groups]
                 for t in triplets]

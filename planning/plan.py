@@ -58,6 +58,18 @@ class HandoverConfig:
             grazes the object; measured on the diamond L at 5 mm / 5 deg (seed 100002), the
             model cleared a receiving finger by 0.26 mm, the executed jaw was 0.4 mm off its
             plan, and the finger knocked the part out of the holding hand.
+        seat_margin: Growth, m, of each closed finger along its pad plane for the seat test of
+            the robust check (:meth:`planning.uncertainty.RobustChecker.pads_seated`): a belief
+            sample counts as a success only if its conformed fingers, so grown, do not touch
+            the object, i.e. nothing of it stands out of a planned face into a pad. ``None``:
+            no seat test. Measured on the diamond L at 5 mm / 5 deg (seeds 500019, 500027,
+            500036, 500046), grasp 3 by the inner corner kept 60 % of each pad on its face for
+            every sample, but a pad corner reached past the concave edge onto the adjacent
+            facet, which stands 21 deg out of the face, and the episodes ended ``OFF_FACE``;
+            with 1 mm that grasp's probability was 0.04-0.54 and the planner took others.
+        seat_tolerance: How far, m, the object may stand out of a planned face into a closed
+            finger in the seat test (the fingers stand this far off their faces, so a flat
+            face in the pad plane does not read as touching).
         min_contact_fraction: Fraction of each conformed pad's footprint that must stay on its
             planned facet for a belief sample to count as a success.
         subtree_budget: Expansions allowed below one first grasp; a hopeless subtree is left
@@ -100,6 +112,8 @@ class HandoverConfig:
     min_success_probability: float = 0.0
     min_contact_fraction: float = 0.6
     approach_margin: float = 1e-3
+    seat_margin: float | None = 1e-3
+    seat_tolerance: float = 2e-5
     subtree_budget: int = 400
     robust_window: int = 16
     prune: bool = False
@@ -135,6 +149,11 @@ class HandoverConfig:
                               f"{self.min_success_probability!r}")
         if not (np.isfinite(self.approach_margin) and self.approach_margin >= 0):
             raise ConfigError(f"approach_margin must be >= 0 m, got {self.approach_margin!r}")
+        if self.seat_margin is not None and not (np.isfinite(self.seat_margin)
+                                                 and self.seat_margin >= 0):
+            raise ConfigError(f"seat_margin must be >= 0 m or None, got {self.seat_margin!r}")
+        if not (np.isfinite(self.seat_tolerance) and self.seat_tolerance > 0):
+            raise ConfigError(f"seat_tolerance must be > 0 m, got {self.seat_tolerance!r}")
         if not (0.0 < self.min_contact_fraction <= 1.0):
             raise ConfigError(f"min_contact_fraction must be in (0, 1], got "
                               f"{self.min_contact_fraction!r}")

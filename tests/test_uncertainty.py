@@ -185,6 +185,9 @@ def test_bad_seat_parameters_are_named_errors(bad):
     name = next(iter(bad))
     with pytest.raises(ConfigError, match=name):
         RobustChecker(l_bar(), HandE(), approach_distance=0.06, **bad)
+    with pytest.raises(ConfigError, match=name):
+        HandoverConfig(**bad)
+    assert HandoverConfig(seat_margin=None).seat_margin is None
 
 
 @pytest.fixture(scope="module")
