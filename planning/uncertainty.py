@@ -243,7 +243,7 @@ class RobustChecker:
         a, b = np.meshgrid(cells * 0.5 * gripper.pad_width, cells * 0.5 * gripper.pad_height)
         self.cells = np.column_stack([a.ravel(), b.ravel()])
         self._boxes: dict[tuple[float, float], list[tuple[coal.Box, np.ndarray, float]]] = {}
-        self._seat_boxes: dict[float, list[tuple[coal.Box, np.ndarray]]] = {}
+        self._seat_boxes: dict[float, list[tuple[coal.Box, np.ndarray, np.ndarray]]] = {}
 
     def boxes(self, width: float, sweep: float) -> list[tuple[coal.Box, np.ndarray, float]]:
         """Gripper boxes in the grasp frame; the fingers swept back by ``sweep`` along ``-z``.
@@ -327,24 +327,41 @@ class RobustChecker:
         Without a ``seat_margin`` every sample passes.
         """
         ok = np.ones(len(T_object_jaw), dtype=bool)
-        if self.seat_margin is None:
+        if self.seat_margin is None or not len(T_object_jaw):
             return ok
         req, res = coal.CollisionRequest(), coal.CollisionResult()
         I3 = coal.Transform3s(np.eye(3), np.zeros(3))
-        boxes = self._seated_fingers(grasp.width)
-        for n, T in enumerate(T_object_jaw):
-            for shape, T_jaw_box in boxes:
+        G = grasp.T_object_grasp
+        G_inv = se3.inverse(G)
+        for shape, T_jaw_box, corners in self._seated_fingers(grasp.width):
+            T_object_box = T_object_jaw @ T_jaw_box
+            if len(T_object_box) > 1:
+                # Broad phase: one box in the planned grasp frame around this finger at every
+                # sample (a pad at rest always touches the object, so bounding volumes cannot
+                # tell); it clears the object on most grasps, which then cost one query.
+                pts = np.einsum("nij,cj->nci", G_inv @ T_object_box, corners)[..., :3]
+                lo, hi = pts.reshape(-1, 3).min(axis=0), pts.reshape(-1, 3).max(axis=0)
+                T_union = G.copy()
+                T_union[:3, 3] = G[:3, :3] @ (0.5 * (lo + hi)) + G[:3, 3]
                 res.clear()
-                if coal.collide(shape, _tf(T @ T_jaw_box), self.bvh, I3, req, res) > 0:
+                if coal.collide(coal.Box(*(hi - lo)), _tf(T_union), self.bvh, I3, req, res) == 0:
+                    continue
+            for n in np.flatnonzero(ok):
+                res.clear()
+                if coal.collide(shape, _tf(T_object_box[n]), self.bvh, I3, req, res) > 0:
                     ok[n] = False
-                    break
         return ok
 
-    def _seated_fingers(self, width: float) -> list[tuple[coal.Box, np.ndarray]]:
-        """The finger boxes of :meth:`pads_seated` at grasp width ``width`` (memoised)."""
+    def _seated_fingers(self, width: float) -> list[tuple[coal.Box, np.ndarray, np.ndarray]]:
+        """The finger boxes of :meth:`pads_seated` at grasp width ``width`` (memoised).
+
+        Each as its shape, its pose in the grasp frame and its ``(8, 4)`` homogeneous corners
+        in its own frame.
+        """
         key = float(width)
         if key not in self._seat_boxes:
             out = []
+            signs = np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1])).reshape(3, -1).T
             for box in self.gripper.boxes(key):
                 if box.name == "body":
                     continue
@@ -354,7 +371,8 @@ class RobustChecker:
                 # Off the face along the opening axis (outwards, whatever the stroke): a grasp
                 # at the full stroke must not read its flat faces as touching.
                 T[1, 3] += math.copysign(self.seat_tolerance, T[1, 3])
-                out.append((coal.Box(*(2.0 * half)), T))
+                corners = np.column_stack([signs * half, np.ones(8)])
+                out.append((coal.Box(*(2.0 * half)), T, corners))
             self._seat_boxes[key] = out
         return self._seat_boxes[key]
 

@@ -162,7 +162,11 @@ def test_the_seat_test_rejects_a_pad_that_reaches_past_a_concave_edge():
     res = step_check(seat, g, delta, 0.032)
     assert res.pads_on_faces.tolist() == [True, False, True]
     assert res.ok.tolist() == [True, False, True]
-    assert seat.pads_seated(g, g.T_object_grasp @ delta).tolist() == [True, False, True]
+    T = g.T_object_grasp @ delta
+    assert seat.pads_seated(g, T).tolist() == [True, False, True]
+    # The broad phase (one box around the batch) decides as the samples one by one.
+    assert [bool(seat.pads_seated(g, T[[i, 2]])[0]) for i in range(3)] == [True, False, True]
+    assert seat.pads_seated(g, T[[0, 2]]).tolist() == [True, True]
     # The margin reaches over the edge: 1 mm short of it (0.5 mm with the pad's 1.5 mm) fails.
     near = np.eye(4)
     near[0, 3] = 0.001
