@@ -307,7 +307,8 @@ class RobustChecker:
             frac = np.minimum(frac, hit.reshape(N, C).mean(axis=1))
         ok = frac >= self.min_contact_fraction - 1e-12
         if self.seat_margin is not None and ok.any():
-            # Only the samples the grid passed: the seat test costs two coal queries each.
+            # Only the samples the grid passed: the rest fail anyway, and each seat test costs
+            # coal queries.
             ok[ok] = self.pads_seated(grasp, T_object_jaw[ok])
         return ok
 
@@ -319,10 +320,10 @@ class RobustChecker:
         plane, and a pad whose corner reaches over the edge rests on that facet and pivots
         instead of lying flat (measured on the diamond L at 5 mm / 5 deg: grasp 3 by the inner
         corner held the part 25.06-25.28 mm against 25.00 planned, ``OFF_FACE``, on four seeds
-        whose step the grid alone passed with probability 1). Each
-        finger box, closed at the grasp width, moved ``seat_tolerance`` off its face and grown
-        by ``seat_margin`` along jaw ``x`` and ``z`` (the conformed jaw's free directions,
-        where the executed offset differs from the sample), must not touch the object.
+        whose step the grid alone passed with probability 1). Each finger box, closed at the
+        grasp width, moved ``seat_tolerance`` off its face and grown by ``seat_margin`` along
+        jaw ``x`` and ``z`` (the conformed jaw's free directions, where the executed offset
+        differs from the sample), must not touch the object.
 
         Without a ``seat_margin`` every sample passes.
         """
@@ -337,8 +338,9 @@ class RobustChecker:
             T_object_box = T_object_jaw @ T_jaw_box
             if len(T_object_box) > 1:
                 # Broad phase: one box in the planned grasp frame around this finger at every
-                # sample (a pad at rest always touches the object, so bounding volumes cannot
-                # tell); it clears the object on most grasps, which then cost one query.
+                # sample (a seated pad always touches the object, so bounding spheres cannot
+                # tell). It clears the object on most grasps, which then cost one query per
+                # finger (diamond L and l_bar plans: 0.11 queries per sample instead of 2).
                 pts = np.einsum("nij,cj->nci", G_inv @ T_object_box, corners)[..., :3]
                 lo, hi = pts.reshape(-1, 3).min(axis=0), pts.reshape(-1, 3).max(axis=0)
                 T_union = G.copy()
