@@ -110,13 +110,15 @@ def free_part(E: np.ndarray) -> np.ndarray:
 
 def _tilt_onto(R_cmd: np.ndarray, n_true: np.ndarray) -> np.ndarray:
     """Smallest rotation of the jaw ``R_cmd`` that puts its y axis on ``n_true``."""
-    y = R_cmd[:, 1]
-    axis = np.cross(y, n_true)
-    s = np.linalg.norm(axis)
+    # Scalar arithmetic: np.cross and np.r_ cost tens of µs on three numbers, and this runs
+    # twice per simulated trial of every Monte Carlo study.
+    (y0, y1, y2), (n0, n1, n2) = R_cmd[:, 1].tolist(), n_true.tolist()
+    a0, a1, a2 = y1 * n2 - y2 * n1, y2 * n0 - y0 * n2, y0 * n1 - y1 * n0  # y x n
+    s = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
     if s < 1e-15:
         return R_cmd
-    angle = math.atan2(s, float(y @ n_true))
-    return se3.exp(np.r_[axis / s * angle, 0.0, 0.0, 0.0])[:3, :3] @ R_cmd
+    k = math.atan2(s, y0 * n0 + y1 * n1 + y2 * n2) / s
+    return se3.exp(np.array([a0 * k, a1 * k, a2 * k, 0.0, 0.0, 0.0]))[:3, :3].dot(R_cmd)
 
 
 def simulate_grasps(
@@ -148,10 +150,10 @@ def simulate_grasps(
         np.eye(4) if T_ref_object_placed is None else T_ref_object_placed, "T_ref_object_placed"
     )
     if T_ref_object_assumed is None:
-        xi = np.r_[
+        xi = np.concatenate([
             rng.normal(scale=cfg.placement_sigma_rotation, size=3),
             rng.normal(scale=cfg.placement_sigma_position, size=3),
-        ]
+        ])
         T_assumed = T_placed @ se3.exp(xi)
     else:
         T_assumed = se3.validate_pose(T_ref_object_assumed, "T_ref_object_assumed")
