@@ -25,7 +25,6 @@ from sim.kinematic import (
     simulate_handover_readings,
 )
 from sim.moved import install as _install_moved_modules
-from sim.mujoco.error_model import ErrorModel
 from sim.studies.experiments import (
     MethodStats,
     MonteCarloConfig,
@@ -42,12 +41,14 @@ from sim.studies.experiments import (
 
 _install_moved_modules()
 
-#: Names that import MuJoCo, by the module that holds them: loaded on first use.
+#: Names whose modules import MuJoCo or the planner, by module: loaded on first use.
 _LAZY = {
     **dict.fromkeys(("EpisodeConfig", "EpisodeResult", "GraspRecord", "Outcome", "run_episode"),
                     "mujoco.episode"),
     **dict.fromkeys(("calibrate_arm_base", "calibration_episodes"), "mujoco.calibration_loop"),
     **dict.fromkeys(("Table1", "format_table1", "run_table1"), "studies.table1"),
+    # No MuJoCo, but the planner's cell (trimesh, coal, pinocchio: 1.5 s to import).
+    "ErrorModel": "mujoco.error_model",
 }
 
 
