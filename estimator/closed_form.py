@@ -294,7 +294,7 @@ def estimate_paper(
     R_diff = R_ref_g2 @ T_ref_g2_cmd[:3, :3].T
     theta = float(se3.log(se3.make_pose(R_diff, np.zeros(3)))[:3] @ r_g1[:, 1])
     # (5), (6), (8): R_err about a reference-frame axis, composed on the left.
-    R_err = se3.exp(np.r_[theta * r_g1[:, 1], 0.0, 0.0, 0.0])[:3, :3]
+    R_err = se3.exp([*(theta * r_g1[:, 1]).tolist(), 0.0, 0.0, 0.0])[:3, :3]  # np.r_: 40 µs
     R_ref_object = R_err @ T_ref_object_ideal1[:3, :3]
 
     # (9): the object's planned pose relative to grasp 2.
