@@ -448,7 +448,7 @@ def estimate_gtsam(
 
     t0 = time.perf_counter()
     weights = None
-    solved = None  # Gauss-Newton's (values, steps, last step, A, b, cost) when it ran
+    solved = None  # Gauss-Newton's (values, steps, last step, _AtSolution) when it ran
     extra: dict[str, object] = {}
     fac, J0 = grasp_factors, problem.information_jacobian
     if robust == "gnc":
