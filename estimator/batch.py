@@ -66,15 +66,12 @@ def _stack(
     # jaw readings (estimator.symmetry) must be what the single-trial methods see. The checks
     # stack the measured poses per plan (estimator.geometry.CheckedTrials).
     checked = CheckedTrials.of(trials)
-    sizes = {plan.n for plan, *_ in checked.groups}
-    if len(sizes) > 1:
-        n = checked.groups[0][0].n
-        counts = [(b, plan.n) for plan, index, *_ in checked.groups for b in index
-                  if plan.n != n]
-        counts.sort()
+    n = checked.groups[0][0].n  # the plan of trial 0
+    bad = sorted((b, plan.n) for plan, index, *_ in checked.groups if plan.n != n for b in index)
+    if bad:
         raise InvalidObservationError(
             f"every trial of a batch needs the same number of grasps: trial 0 has {n}, "
-            f"trials {[b for b, _ in counts[:5]]} have {[k for _, k in counts[:5]]}"
+            f"trials {[b for b, _ in bad[:5]]} have {[k for _, k in bad[:5]]}"
         )
     for _plan, _, lists, _ in checked.groups:
         # Spanning depends on the planned axes only: checked once per plan (and cached).
@@ -85,7 +82,6 @@ def _stack(
         sig = np.broadcast_to(np.stack([plan.sigma_rotation, plan.sigma_translation], axis=-1),
                               (*T_rg.shape[:2], 2))
     else:
-        n = checked.groups[0][0].n
         B = len(trials)
         T_rg, T_og, sig = np.empty((B, n, 4, 4)), np.empty((B, n, 4, 4)), np.empty((B, n, 2))
         for plan, index, _, T_group in checked.groups:

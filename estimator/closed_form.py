@@ -54,8 +54,9 @@ def estimate_exact(
     return PoseEstimate(T, "exact", stacked_residuals(T, observations))
 
 
-#: Largest number of grasps for which the closed form evaluates the CasADi function.
-_COMPILED_MAX = 8
+#: Largest number of grasps for which the compiled CasADi functions are evaluated (the closed
+#: form, and gtsam's solution quantities): numpy is as fast above.
+COMPILED_MAX_GRASPS = 8
 
 
 @functools.cache
@@ -76,12 +77,12 @@ def _compiled_exact(
     """``(T (4, 4), residuals (n, 3))`` of the closed form as one CasADi function, or ``None``.
 
     :func:`estimator.casadi_expressions.exact_function`, compiled to C when a compiler is
-    found: a few µs instead of tens in Python. ``None`` above :data:`_COMPILED_MAX` grasps
+    found: a few µs instead of tens in Python. ``None`` above :data:`COMPILED_MAX_GRASPS` grasps
     (numpy is as fast there) and for a reflected or unconverged polar start (NaN, or a last
     change above 1e-9), which the numpy closed form then handles.
     """
     n = len(observations)
-    if not 3 <= n <= _COMPILED_MAX:
+    if not 3 <= n <= COMPILED_MAX_GRASPS:
         return None
     stack = grasp_stack(observations)
     out = stack.exact  # evaluated by the checks

@@ -90,15 +90,12 @@ def check_observations(observations: object) -> list[GraspObservation]:
             sep = exact[3]
             check_separations(plan.separation, (float(sep[0]), float(sep[1])))
             if not exact[4][0] > -1e-12 + 1e-9:  # NaN too
-                exact = None
-                if not readings_agree(T_rg, plan.R_grasp_object_padded):
-                    obs = resolve_symmetry(obs)[0]
-                    T_rg = stack_measured(obs)
+                exact = None  # near the threshold: readings_agree decides
         else:
             check_separations(plan.separation, separations(T_rg[:, :3, 3]))
-            if not readings_agree(T_rg, plan.R_grasp_object_padded):
-                obs = resolve_symmetry(obs)[0]
-                T_rg = stack_measured(obs)
+        if exact is None and not readings_agree(T_rg, plan.R_grasp_object_padded):
+            obs = resolve_symmetry(obs)[0]
+            T_rg = stack_measured(obs)
     out = _CheckedObservations(obs)
     out.stack = GraspStack(plan, T_rg)
     out.stack.exact = exact

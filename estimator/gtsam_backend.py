@@ -39,7 +39,7 @@ from __future__ import annotations
 import functools
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import NamedTuple
 
 import gtsam
@@ -47,7 +47,7 @@ import numpy as np
 
 from estimator import se3
 from estimator.backends import finish_estimate
-from estimator.closed_form import exact_start
+from estimator.closed_form import COMPILED_MAX_GRASPS, exact_start
 from estimator.conditioning import scaled_covariance, scaled_gauss_newton_step
 from estimator.diagnostics import DEFAULT_CONFIDENCE
 from estimator.errors import ConvergenceError, InvalidOptionError, UnobservableError
@@ -654,7 +654,7 @@ def _at_solution(
     """
     t0 = time.perf_counter()
     if rows == 6 and normal_equations and n is not None and len(Ab) == 6 * n and (
-            3 <= n <= _COMPILED_MAX):
+            3 <= n <= COMPILED_MAX_GRASPS):
         evaluator = _linearised_evaluator(n)
         if evaluator is not None:
             r, cost, C = evaluator(Ab, np.asarray(dx))
@@ -668,9 +668,16 @@ def _at_solution(
                        time.perf_counter() - t0)
 
 
-#: Largest number of grasps whose solution quantities the compiled function computes.
-_COMPILED_MAX = 8
-_LINEARISED: dict[int, object] = {}
+@functools.cache
+def _linearised_evaluators() -> Callable[[int], object]:
+    """:func:`estimator.casadi_expressions.linearised_evaluator`, importing CasADi on first use.
+
+    A function, not an import statement in :func:`_linearised_evaluator`: that costs
+    microseconds on every estimate even when the module is loaded.
+    """
+    from estimator.casadi_expressions import linearised_evaluator
+
+    return linearised_evaluator
 
 
 def _linearised_evaluator(n: int) -> object | None:
@@ -679,9 +686,5 @@ def _linearised_evaluator(n: int) -> object | None:
     Compiled in the background on first use (:mod:`estimator.casadi_compile`); in CasADi's
     virtual machine it would be slower than numpy, so it is not used until then.
     """
-    evaluator = _LINEARISED.get(n)
-    if evaluator is None:
-        from estimator.casadi_expressions import linearised_evaluator
-
-        evaluator = _LINEARISED[n] = linearised_evaluator(n)
+    evaluator = _linearised_evaluators()(n)
     return evaluator if evaluator.native else None  # type: ignore[attr-defined]

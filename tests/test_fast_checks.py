@@ -164,13 +164,10 @@ def compiled_checks(monkeypatch):
         evaluators[n] = casadi_expressions.exact_evaluator(n)
         assert evaluators[n].native
     # The solution quantities of gtsam's Gauss-Newton (estimator.gtsam_backend._at_solution).
-    from estimator import gtsam_backend
-
     f = casadi_expressions.linearised_function(3)
     monkeypatch.delitem(casadi_compile._ready, f.name(), raising=False)
     monkeypatch.delitem(casadi_compile._threads, f.name(), raising=False)
     monkeypatch.delitem(casadi_expressions._LINEARISED, 3, raising=False)
-    monkeypatch.delitem(gtsam_backend._LINEARISED, 3, raising=False)
     assert casadi_compile.wait_compiled(f, timeout=600) is not None
     return EXACT_CHECKS, evaluators
 
