@@ -71,6 +71,7 @@ from estimator.information import (
 from estimator.logfile import RegraspLog, dump_log, dumps_log, load_log, loads_log, log_schema
 from estimator.measurement import PINNED, commanded_poses, grasp_error, grasp_residual
 from estimator.observability import describe_twist
+from estimator.observation_arrays import observations_from_arrays
 from estimator.problem import PosePrior
 from estimator.reliability import STATES, Reliability
 from estimator.robust import ROBUST_KERNELS
@@ -167,6 +168,7 @@ __all__ = [
     "load_log",
     "loads_log",
     "log_schema",
+    "observations_from_arrays",
     "rank_candidates",
     "register_backend",
     "registered_backends",

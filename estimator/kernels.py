@@ -19,8 +19,10 @@ import numpy as np
 
 __all__ = [
     "NEAR_PI",
+    "cross",
     "exact_pose",
     "exp_coefficients",
+    "free_part",
     "information_rows",
     "inverse",
     "log_coefficient",
@@ -70,7 +72,7 @@ def skew(w: np.ndarray) -> np.ndarray:
     return W
 
 
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """``a x b`` over the last axis of two arrays of one shape.
 
     ``np.cross`` costs ten times more on small stacks.
@@ -92,6 +94,22 @@ def inverse(T: np.ndarray) -> np.ndarray:
     out[..., :3, 3] = -(Rt @ T[..., :3, 3:])[..., 0]
     out[..., 3, 3] = 1.0
     return out
+
+
+def free_part(E: np.ndarray) -> np.ndarray:
+    """The motions ``(..., 4, 4)`` a flat-pad grasp cannot see in relative jaw poses ``E``.
+
+    ``E`` is the jaw (or object) motion in the grasp frame, metres. The result keeps the
+    rotation about the jaw axis y and the translation in the pad plane (x, z): its logarithm has
+    ``omega_x = omega_z = v_y = 0`` exactly, and ``E`` minus it is what the pads remove.
+    """
+    phi = np.arctan2(E[..., 0, 2] - E[..., 2, 0], E[..., 0, 0] + E[..., 2, 2])
+    c, s = np.cos(phi), np.sin(phi)
+    F = np.zeros(E.shape)
+    F[..., 0, 0], F[..., 0, 2], F[..., 2, 0], F[..., 2, 2] = c, s, -s, c
+    F[..., 1, 1] = F[..., 3, 3] = 1.0
+    F[..., 0, 3], F[..., 2, 3] = E[..., 0, 3], E[..., 2, 3]
+    return F
 
 
 def _series_or(t2: np.ndarray, series: tuple[float, ...], closed) -> np.ndarray:
@@ -197,10 +215,10 @@ def se3_log(T: np.ndarray) -> np.ndarray:
     w = so3_log(T[..., :3, :3])
     p = T[..., :3, 3]
     k = _k_log(np.sum(w * w, axis=-1))[..., None]
-    wxp = _cross(w, p)
+    wxp = cross(w, p)
     out = np.empty((*w.shape[:-1], 6))
     out[..., :3] = w
-    out[..., 3:] = p - 0.5 * wxp + k * _cross(w, wxp)
+    out[..., 3:] = p - 0.5 * wxp + k * cross(w, wxp)
     return out
 
 
@@ -300,21 +318,21 @@ def _pinned_jacobian(e: np.ndarray, A: np.ndarray) -> np.ndarray:
     M = (k[..., None, None] * w[..., :, None] * w[..., None, :]
          + (1.0 - k * t2)[..., None, None] * np.eye(3) - 0.5 * skew(w))
     u = M[..., 1, :]
-    uW, uV = _cross(u, w), _cross(u, v)
-    uWW, uWV, uVW = _cross(uW, w), _cross(uW, v), _cross(uV, w)
-    uWVW = _cross(uWV, w)
-    uWWV, uVWW = _cross(uWW, v), _cross(uVW, w)
+    uW, uV = cross(u, w), cross(u, v)
+    uWW, uWV, uVW = cross(uW, w), cross(uW, v), cross(uV, w)
+    uWVW = cross(uWV, w)
+    uWWV, uVWW = cross(uWW, v), cross(uVW, w)
     q = (0.5 * uV + c1[..., None] * (uWV + uVW + uWVW)
          + c2[..., None] * (uWWV + uVWW - 3.0 * uWVW)
-         + c3[..., None] * (_cross(uWVW, w) + _cross(uWWV, w)))
+         + c3[..., None] * (cross(uWVW, w) + cross(uWWV, w)))
     # alpha = -(q^T M) = -(q + (q^T W) (-1/2) + k (q^T W) W).
-    qW = _cross(q, w)
-    alpha = -(q - 0.5 * qW + k[..., None] * (_cross(qW, w)))
+    qW = cross(q, w)
+    alpha = -(q - 0.5 * qW + k[..., None] * (cross(qW, w)))
     R, p = A[..., :3, :3], A[..., :3, 3]
     G = np.empty((*e.shape[:-1], 3, 3))
     G[..., 0, :] = M[..., 0, :]
     G[..., 1, :] = M[..., 2, :]
-    G[..., 2, :] = alpha + _cross(u, p)
+    G[..., 2, :] = alpha + cross(u, p)
     H = np.zeros((*e.shape[:-1], 3, 6))
     H[..., :3] = -(G @ R)
     H[..., 2, 3:] = -(u[..., None, :] @ R)[..., 0, :]

@@ -25,10 +25,12 @@ __all__ = [
     "log_derivative",
     "make_pose",
     "orthonormalized",
+    "random_rotation",
     "relative_error",
     "rotation_angle",
     "skew",
     "validate_pose",
+    "validate_poses",
 ]
 
 #: Default tolerance on ``max|R^T R - I|`` for a rotation to count as orthonormal.
@@ -84,6 +86,40 @@ def validate_pose(T: object, name: str = "T", *, tol: float = ORTHONORMAL_TOL) -
     return A
 
 
+def validate_poses(T: object, name: str = "T", *, tol: float = ORTHONORMAL_TOL) -> np.ndarray:
+    """:func:`validate_pose` on a stack: the same checks in array operations.
+
+    Args:
+        T: Candidate ``(..., 4, 4)`` homogeneous transforms (any array-like).
+        name: Name used in error messages; a bad pose is named with its index
+            (``"T_ref_grasp[12, 2]"``).
+        tol: Tolerance on ``max|R^T R - I|`` and on the last row.
+
+    Returns:
+        ``(..., 4, 4) float64`` copy of ``T``.
+
+    Raises:
+        InvalidPoseError: :func:`validate_pose`'s error for the first pose that fails it.
+    """
+    try:
+        A = np.array(T, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise InvalidPoseError(f"{name} is not a numeric array: {exc}") from exc
+    if A.ndim < 2 or A.shape[-2:] != (4, 4):
+        raise InvalidPoseError(f"{name} must have shape (..., 4, 4), got {A.shape}")
+    R = A[..., :3, :3]
+    with np.errstate(invalid="ignore", over="ignore"):
+        err = np.abs(np.swapaxes(R, -1, -2) @ R - np.eye(3)).max(axis=(-2, -1))
+        row = np.abs(A[..., 3, :] - [0.0, 0.0, 0.0, 1.0]).max(axis=-1)
+        ok = ((err <= tol) & (row <= tol) & (np.linalg.det(R) > 0.0)
+              & np.isfinite(A).all(axis=(-2, -1)))
+    # The scalar check decides (and words the error): a pose at the tolerance may round to the
+    # other side in the array arithmetic.
+    for index in np.argwhere(~ok):
+        validate_pose(A[tuple(index)], f"{name}[{', '.join(map(str, index))}]", tol=tol)
+    return A
+
+
 #: Default ``max|R^T R - I|`` that :func:`orthonormalized` repairs: a rotation printed to four
 #: or five decimals (1e-5 after rounding), not a matrix that is not a rotation.
 ROUNDED_TOL = 1e-4
@@ -127,6 +163,23 @@ def make_pose(R: np.ndarray, p: np.ndarray) -> np.ndarray:
     T[:3, :3] = R
     T[:3, 3] = p
     return T
+
+
+def random_rotation(rng: np.random.Generator) -> np.ndarray:
+    """A ``(3, 3)`` rotation drawn uniformly from SO(3) (a normalised Gaussian quaternion).
+
+    The same draws as ``scipy.spatial.transform.Rotation.random(random_state=rng)
+    .as_matrix()`` (four normals, scalar last; equal to rounding), in a tenth of its time and
+    without importing :mod:`scipy.spatial` (~0.4 s): Monte Carlo studies draw one per trial.
+    """
+    x, y, z, w = rng.normal(size=4).tolist()
+    n = 1.0 / math.sqrt(x * x + y * y + z * z + w * w)
+    x, y, z, w = x * n, y * n, z * n, w * n
+    return np.array([
+        [1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - z * w), 2.0 * (x * z + y * w)],
+        [2.0 * (x * y + z * w), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - x * w)],
+        [2.0 * (x * z - y * w), 2.0 * (y * z + x * w), 1.0 - 2.0 * (x * x + y * y)],
+    ])
 
 
 def inverse(T: np.ndarray) -> np.ndarray:

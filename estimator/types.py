@@ -114,6 +114,17 @@ class GraspObservation:
         object.__setattr__(self, "sqrt_information", _freeze(np.array(
             [w_rotation, w_rotation, 1.0 / self.sigma_translation])))
 
+    @classmethod
+    def _assemble(cls, fields: dict[str, Any]) -> GraspObservation:
+        """An observation from every field, init and derived, already checked and frozen.
+
+        No check here: for :func:`estimator.observation_arrays.observations_from_arrays`,
+        which checks and derives a whole stack at once.
+        """
+        obs = object.__new__(cls)
+        obs.__dict__.update(fields)
+        return obs
+
     @property
     def axis_object(self) -> np.ndarray:
         """``(3,) float``: planned jaw axis in the object frame."""

@@ -141,15 +141,10 @@ def conform(delta: np.ndarray) -> np.ndarray:
 
     Returns:
         ``(N, 4, 4)``: the rotation about the jaw y axis and the translation in the pad plane
-        (x, z) of each ``delta`` (the batch form of :func:`sim.kinematic.free_part`).
+        (x, z) of each ``delta`` (:func:`estimator.kernels.free_part`, which the kinematic
+        model's conformance uses too).
     """
-    R = delta[:, :3, :3]
-    phi = np.arctan2(R[:, 0, 2] - R[:, 2, 0], R[:, 0, 0] + R[:, 2, 2])
-    c, s = np.cos(phi), np.sin(phi)
-    F = np.tile(np.eye(4), (len(delta), 1, 1))
-    F[:, 0, 0], F[:, 0, 2], F[:, 2, 0], F[:, 2, 2] = c, s, -s, c
-    F[:, 0, 3], F[:, 2, 3] = delta[:, 0, 3], delta[:, 2, 3]
-    return F
+    return kernels.free_part(np.asarray(delta, dtype=float))
 
 
 def propagate(free_prev: np.ndarray, G_prev: np.ndarray, G_next: np.ndarray) -> np.ndarray:

@@ -3,6 +3,7 @@
 from dataclasses import replace
 
 import numpy as np
+import pytest
 
 from sim.studies.experiments import MonteCarloConfig, format_table, run_monte_carlo
 from sim.studies.report import sampling_ranges
@@ -36,3 +37,13 @@ def test_table_names_rmse_and_marks_methods_without_covariance():
     assert "nan" not in exact and " - " in exact
     assert "nan" not in gtsam
     assert lines[-1].startswith("sampling noise at 20 trials (95 %")
+
+
+def test_chi2_ppf_is_scipys_quantile():
+    from scipy.stats import chi2
+
+    from estimator.stats import chi2_ppf, chi2_sf
+
+    for q, k in [(0.025, 30000), (0.975, 60000), (0.5, 6), (0.99, 3), (1e-6, 1)]:
+        assert chi2_ppf(q, k) == pytest.approx(chi2.ppf(q, k), rel=1e-12)
+        assert chi2_sf(k, chi2_ppf(q, k)) == pytest.approx(1.0 - q, rel=1e-9)

@@ -93,3 +93,50 @@ def test_relative_error_matches_scipy_from_tiny_angles_to_a_half_turn():
             expected = Rotation.from_matrix(T_a[:3, :3].T @ T_b[:3, :3]).magnitude()
             assert abs(dr - expected) < 1e-9 * max(1.0, angle) + 1e-15
             assert abs(dr - angle) < 1e-7
+
+
+def test_random_rotation_is_scipys_draw_without_scipy():
+    from scipy.spatial.transform import Rotation
+
+    for seed in range(300):
+        a, b = np.random.default_rng(seed), np.random.default_rng(seed)
+        R = se3.random_rotation(a)
+        np.testing.assert_allclose(R, Rotation.random(random_state=b).as_matrix(), atol=2e-15)
+        np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-15)
+        assert np.linalg.det(R) > 0
+        assert a.normal() == b.normal()  # the same draws consumed
+
+
+@pytest.mark.parametrize(("index", "value", "message"), [
+    ((2, 1, 0, 3), np.nan, r"T\[2, 1\] has non-finite entries at \[\[0, 3\]\]"),
+    ((0, 2, 3, 0), 0.1, r"T\[0, 2\] last row must be \[0, 0, 0, 1\]"),
+    ((4, 0, 0, 0), 2.0, r"T\[4, 0\] rotation is not orthonormal"),
+    ((1, 1, 2, 2), -1.0, r"T\[1, 1\] rotation is a reflection"),
+])
+def test_validate_poses_raises_validate_poses_error_of_the_first_bad_pose(index, value, message):
+    T = np.tile(np.eye(4), (5, 3, 1, 1))
+    np.testing.assert_array_equal(se3.validate_poses(T), T)
+    T[index] = value
+    with pytest.raises(InvalidPoseError, match=message):
+        se3.validate_poses(T)
+    with pytest.raises(InvalidPoseError, match=r"shape \(\.\.\., 4, 4\), got \(3, 3\)"):
+        se3.validate_poses(np.eye(3))
+
+
+def test_validate_poses_accepts_what_validate_pose_accepts_at_the_tolerance(rng):
+    # Rotations perturbed to just inside and just outside the tolerance: the stack check
+    # agrees with the single check on every one.
+    for _ in range(200):
+        T = se3.exp(rng.normal(size=6))
+        T[:3, :3] += rng.choice([0.45e-6, 0.55e-6]) * rng.choice([-1.0, 1.0], size=(3, 3))
+        try:
+            se3.validate_pose(T)
+            single = True
+        except InvalidPoseError:
+            single = False
+        try:
+            se3.validate_poses(T[None])
+            stacked = True
+        except InvalidPoseError:
+            stacked = False
+        assert single == stacked
