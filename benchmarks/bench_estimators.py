@@ -34,6 +34,12 @@ observations (stacking them included) and :func:`estimator.estimate_batch_arrays
 arrays; and its largest deviation from single-trial ``"gtsam"`` over every trial of the first
 table (pose entries, m, and covariance relative to its largest entry).
 
+The fourth part times the kinematic model that generates the Monte Carlo trials (random pose,
+placement error and measurement noise, as ``regrasp compare`` draws them): one trial at a time
+(:func:`sim.kinematic.simulate_grasps`) against chunks of 25 (:func:`sim.kinematic.
+simulate_trials` with :func:`estimator.observations_from_arrays`), on the same draws, in
+alternating rounds, with their largest difference.
+
 Run: ``python benchmarks/bench_estimators.py [--trials 200] [--rounds 10] [--batch 20000]
 [--object l_bar]``.
 """
@@ -51,9 +57,11 @@ from scipy.optimize import least_squares
 import estimator
 from estimator import casadi_backend, casadi_compile, casadi_expressions, se3
 from planning.paper_grasps import paper_grasps
-from sim.kinematic import simulate_grasps
+from sim.kinematic import KinematicConfig, draw_errors, simulate_grasps, simulate_trials
 
 PHASES = ("start", "solve", "covariance", "diagnostics")
+#: Trials per chunk of the batched kinematic model (MonteCarloConfig's default chunk).
+CHUNK = 25
 
 
 def _baseline_residual(T, obs, jacobian=False):
@@ -222,6 +230,50 @@ def main(argv=None):
           f"{bool(batch.converged.all())}")
     print(f"max deviation from single-trial gtsam over {len(trials) - 1} trials: pose "
           f"{dT:.2e}, covariance {dC:.2e} (relative)")
+
+    print()
+    n_sim = 1000
+    single, chunked, dev = time_simulation(grasps, n_sim, args.rounds)
+    print(f"kinematic model, {n_sim} trials per round, median of {args.rounds} rounds: one at a "
+          f"time (simulate_grasps) {single * 1e6:.0f} µs/trial; in chunks of {CHUNK} "
+          f"(simulate_trials) {chunked * 1e6:.0f} µs/trial = {chunked / single:.2f} x; "
+          f"max difference of the measured poses {dev:.1e} m")
+
+
+def time_simulation(grasps, n, rounds):
+    """Per-trial seconds of the kinematic model one trial at a time and in chunks."""
+    cfg = KinematicConfig()
+    center = np.array([0.4, 0.0, 0.3])
+    placed = [se3.make_pose(se3.random_rotation(r), center + r.uniform(-0.1, 0.1, 3))
+              for r in [np.random.default_rng(i) for i in range(n)]]
+    seeds = np.random.SeedSequence(1).spawn(n)
+
+    def single():
+        return [simulate_grasps(grasps, np.random.default_rng(s), T_ref_object_placed=P,
+                                config=cfg) for s, P in zip(seeds, placed, strict=True)]
+
+    def chunked():
+        out = []
+        for i in range(0, n, CHUNK):
+            draws = [draw_errors(np.random.default_rng(s), len(grasps), cfg)
+                     for s in seeds[i:i + CHUNK]]
+            P = np.array(placed[i:i + CHUNK])
+            assumed = P @ estimator.kernels.se3_exp(np.array([xi for xi, _ in draws]))
+            out.extend(simulate_trials(grasps, P, assumed, np.array([e for _, e in draws]),
+                                       config=cfg))
+        return out
+
+    times = {"single": [], "chunked": []}
+    for _ in range(rounds):
+        for name, fn in (("single", single), ("chunked", chunked)):
+            t0 = time.perf_counter()
+            trials = fn()
+            times[name].append((time.perf_counter() - t0) / n)
+            times[name + " trials"] = trials
+    dev = max(float(np.abs(a.observations[k].T_ref_grasp - b.observations[k].T_ref_grasp).max())
+              for a, b in zip(times["single trials"], times["chunked trials"], strict=True)
+              for k in range(len(grasps)))
+    return float(np.median(times["single"])), float(np.median(times["chunked"])), dev
 
 
 if __name__ == "__main__":

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from estimator import GraspObservation, MeasuredGrasp, se3
+from estimator import GraspObservation, MeasuredGrasp, kernels, observations_from_arrays, se3
 from estimator.measurement import PINNED
 from sim.errors import SimConfigError
 
@@ -26,10 +26,14 @@ __all__ = [
     "HandoverReadings",
     "KinematicConfig",
     "KinematicTrial",
+    "draw_errors",
     "free_part",
     "simulate_grasps",
     "simulate_handover_readings",
+    "simulate_trials",
 ]
+
+_PINNED = list(PINNED)
 
 
 @dataclass(frozen=True)
@@ -96,29 +100,40 @@ def free_part(E: np.ndarray) -> np.ndarray:
     """The motion a grasp cannot see in a relative jaw pose ``E`` (grasp frame, metres).
 
     Returns ``(4, 4)``: the twist of ``E``'s rotation about the jaw axis y and its translation in
-    the pad plane (x, z); its logarithm has ``omega_x = omega_z = v_y = 0`` exactly.
+    the pad plane (x, z); its logarithm has ``omega_x = omega_z = v_y = 0`` exactly. One pose of
+    :func:`estimator.kernels.free_part`.
     """
-    R = E[:3, :3]
-    phi = math.atan2(R[0, 2] - R[2, 0], R[0, 0] + R[2, 2])
-    c, s = math.cos(phi), math.sin(phi)
-    F = np.eye(4)
-    F[:3, :3] = [[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]]
-    F[0, 3] = E[0, 3]
-    F[2, 3] = E[2, 3]
-    return F
+    return kernels.free_part(np.asarray(E, dtype=float).reshape(1, 4, 4))[0]
 
 
-def _tilt_onto(R_cmd: np.ndarray, n_true: np.ndarray) -> np.ndarray:
-    """Smallest rotation of the jaw ``R_cmd`` that puts its y axis on ``n_true``."""
-    # Scalar arithmetic: np.cross and np.r_ cost tens of µs on three numbers, and this runs
-    # twice per simulated trial of every Monte Carlo study.
-    (y0, y1, y2), (n0, n1, n2) = R_cmd[:, 1].tolist(), n_true.tolist()
-    a0, a1, a2 = y1 * n2 - y2 * n1, y2 * n0 - y0 * n2, y0 * n1 - y1 * n0  # y x n
-    s = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
-    if s < 1e-15:
-        return R_cmd
-    k = math.atan2(s, y0 * n0 + y1 * n1 + y2 * n2) / s
-    return se3.exp(np.array([a0 * k, a1 * k, a2 * k, 0.0, 0.0, 0.0]))[:3, :3].dot(R_cmd)
+def draw_errors(
+    rng: np.random.Generator, n_grasps: int, config: KinematicConfig | None = None, *,
+    placement: bool = True,
+) -> tuple[np.ndarray | None, np.ndarray]:
+    """One trial's random errors, drawn in :func:`simulate_grasps`' order.
+
+    Args:
+        rng: Source of the draws.
+        n_grasps: Grasps of the trial.
+        config: The sigmas; default :class:`KinematicConfig`.
+        placement: Whether to draw the planner's placement error (``False`` when the believed
+            pose is given).
+
+    Returns:
+        ``(xi, noise)``: the placement error ``(6,)`` ``[omega, v]`` (rad, m; object body
+        frame: the believed pose is ``T_placed @ exp(xi)``), or ``None``; and the measurement
+        noise ``(n_grasps, 3)`` of the pinned components ``[omega_x, omega_z, v_y]`` (rad, rad,
+        m; grasp frame).
+    """
+    cfg = config or KinematicConfig()
+    xi = None
+    if placement:
+        xi = np.concatenate([
+            rng.normal(scale=cfg.placement_sigma_rotation, size=3),
+            rng.normal(scale=cfg.placement_sigma_position, size=3),
+        ])
+    noise_std = np.array([cfg.noise_rotation, cfg.noise_rotation, cfg.noise_translation])
+    return xi, rng.normal(size=(n_grasps, 3)) * noise_std
 
 
 def simulate_grasps(
@@ -135,57 +150,55 @@ def simulate_grasps(
         T_object_grasps: ``(N, 4, 4) float``, planned jaw poses in the object frame (metres),
             in execution order.
         rng: Source of the placement error (when ``T_ref_object_assumed`` is not given) and of
-            the measurement noise.
+            the measurement noise (:func:`draw_errors`).
         T_ref_object_placed: ``(4, 4)``, true object pose before grasp 1 (default identity).
         T_ref_object_assumed: ``(4, 4)``, the pose the planner believed; default: the placed pose
             perturbed by ``exp(xi)``, ``xi`` drawn from the config's placement sigmas.
         config: Uncertainties; default :class:`KinematicConfig`.
 
     Returns:
-        The :class:`KinematicTrial`.
+        The :class:`KinematicTrial` (the same as :func:`simulate_trials` on this trial's
+        draws, to rounding).
     """
     cfg = config or KinematicConfig()
     T_og = np.asarray(T_object_grasps, dtype=float).reshape(-1, 4, 4)
     T_placed = se3.validate_pose(
         np.eye(4) if T_ref_object_placed is None else T_ref_object_placed, "T_ref_object_placed"
     )
-    if T_ref_object_assumed is None:
-        xi = np.concatenate([
-            rng.normal(scale=cfg.placement_sigma_rotation, size=3),
-            rng.normal(scale=cfg.placement_sigma_position, size=3),
-        ])
-        T_assumed = T_placed @ se3.exp(xi)
-    else:
+    xi, noise = draw_errors(rng, len(T_og), cfg, placement=T_ref_object_assumed is None)
+    if xi is None:
         T_assumed = se3.validate_pose(T_ref_object_assumed, "T_ref_object_assumed")
+    else:
+        T_assumed = T_placed.dot(se3.exp(xi))
 
+    # Scalar code, one trial (the batch form is simulate_trials, tested equal to it): numpy's
+    # per-call overhead on one trial would be most of the time of the array form.
     # Grasp 1: the jaw stays where commanded, the object moves within the pinned coordinates.
-    T_cmd = T_assumed @ T_og[0]
-    F = free_part(se3.inverse(T_cmd) @ T_placed @ T_og[0])
-    T_true = T_cmd @ F @ se3.inverse(T_og[0])
+    T_cmd = T_assumed.dot(T_og[0])
+    F = free_part(se3.inverse(T_cmd).dot(T_placed).dot(T_og[0]))
+    T_true = T_cmd.dot(F).dot(se3.inverse(T_og[0]))
 
-    noise_std = np.array([cfg.noise_rotation, cfg.noise_rotation, cfg.noise_translation])
     observations: list[GraspObservation] = []
     truths, commands = [], []
     for k, T_object_grasp in enumerate(T_og):
-        T_ref_contact = T_true @ T_object_grasp
+        T_ref_contact = T_true.dot(T_object_grasp)
         if k == 0:
             T_real = T_cmd
         else:
             prev = observations[-1]
-            T_cmd = prev.T_ref_grasp @ se3.inverse(prev.T_object_grasp) @ T_object_grasp
+            T_cmd = prev.T_ref_grasp.dot(prev.T_grasp_object).dot(T_object_grasp)
             n_true = T_ref_contact[:3, 1]
             T_real = np.eye(4)
-            T_real[:3, :3] = _tilt_onto(T_cmd[:3, :3], n_true)
-            T_real[:3, 3] = T_cmd[:3, 3] + n_true * (n_true @ (T_ref_contact[:3, 3] - T_cmd[:3, 3]))
+            T_real[:3, :3] = _tilt_one(T_cmd[:3, :3], n_true)
+            T_real[:3, 3] = T_cmd[:3, 3] + n_true * n_true.dot(T_ref_contact[:3, 3] - T_cmd[:3, 3])
         # Noise enters the pinned tangent coordinates, so that the model's residual at the
         # truth is exactly the drawn noise; the free coordinates are kept as conformed.
-        xi = se3.log(se3.inverse(T_ref_contact) @ T_real)
-        xi[list(PINNED)] = rng.normal(size=3) * noise_std
-        T_meas = T_ref_contact @ se3.exp(xi)
+        xi_k = se3.log(se3.inverse(T_ref_contact).dot(T_real))
+        xi_k[_PINNED] = noise[k]
         observations.append(
             GraspObservation(
                 T_object_grasp=T_object_grasp,
-                T_ref_grasp=T_meas,
+                T_ref_grasp=T_ref_contact.dot(se3.exp(xi_k)),
                 T_ref_grasp_commanded=T_cmd,
                 sigma_translation=cfg.sigma_translation,
                 sigma_rotation=cfg.sigma_rotation,
@@ -201,6 +214,126 @@ def simulate_grasps(
         T_ref_object_assumed=T_assumed,
         T_ref_grasp_true=np.array(truths),
         T_ref_grasp_commanded=np.array(commands),
+    )
+
+
+def _tilt_one(R_cmd: np.ndarray, n_true: np.ndarray) -> np.ndarray:
+    """Smallest rotation of the jaw ``R_cmd`` that puts its y axis on ``n_true``."""
+    # Scalar arithmetic: np.cross and np.r_ cost tens of µs on three numbers.
+    (y0, y1, y2), (n0, n1, n2) = R_cmd[:, 1].tolist(), n_true.tolist()
+    a0, a1, a2 = y1 * n2 - y2 * n1, y2 * n0 - y0 * n2, y0 * n1 - y1 * n0  # y x n
+    s = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
+    if s < 1e-15:
+        return R_cmd
+    k = math.atan2(s, y0 * n0 + y1 * n1 + y2 * n2) / s
+    return se3.exp(np.array([a0 * k, a1 * k, a2 * k, 0.0, 0.0, 0.0]))[:3, :3].dot(R_cmd)
+
+
+def _check_poses(T: object, name: str) -> np.ndarray:
+    """``T`` as a ``(B, 4, 4)`` stack of rigid transforms, or the error of its first bad one."""
+    A = se3.validate_poses(T, name)
+    if A.ndim != 3:
+        raise SimConfigError(f"{name} must have shape (B, 4, 4), got {A.shape}")
+    return A
+
+
+def _tilt_many(R_cmd: np.ndarray, n_true: np.ndarray) -> np.ndarray:
+    """Smallest rotations ``(B, 3, 3)`` of the jaws ``R_cmd`` putting their y axes on ``n_true``."""
+    y = R_cmd[:, :, 1]
+    a = kernels.cross(y, n_true)
+    s = np.sqrt(np.sum(a * a, axis=1))
+    angle = np.arctan2(s, np.sum(y * n_true, axis=1))
+    k = np.divide(angle, s, out=np.zeros(s.shape), where=s >= 1e-15)
+    xi = np.zeros((len(s), 6))
+    xi[:, :3] = a * k[:, None]
+    return kernels.se3_exp(xi)[:, :3, :3] @ R_cmd
+
+
+def simulate_trials(
+    T_object_grasps: np.ndarray,
+    T_ref_object_placed: np.ndarray,
+    T_ref_object_assumed: np.ndarray,
+    pinned_noise: np.ndarray,
+    *,
+    config: KinematicConfig | None = None,
+) -> tuple[KinematicTrial, ...]:
+    """Simulate ``B`` independent regrasp sequences at once, from their drawn errors.
+
+    The model of :func:`simulate_grasps` in array operations over the trials (a Monte Carlo
+    study's chunk costs little more than one trial); the random errors come in as arrays
+    (:func:`draw_errors`), so the trials are a deterministic function of them.
+
+    Args:
+        T_object_grasps: ``(N, 4, 4)``, planned jaw poses in the object frame (metres), in
+            execution order, shared by the trials.
+        T_ref_object_placed: ``(B, 4, 4)``, each trial's true object pose before grasp 1.
+        T_ref_object_assumed: ``(B, 4, 4)``, the pose the planner believed.
+        pinned_noise: ``(B, N, 3)``, measurement noise of ``[omega_x, omega_z, v_y]`` of each
+            grasp (rad, rad, m; grasp frame).
+        config: The declared sigmas and the arms; default :class:`KinematicConfig` (its
+            placement and noise sigmas are not used: the errors are given).
+
+    Returns:
+        One :class:`KinematicTrial` per trial.
+
+    Raises:
+        SimConfigError: A shape that does not match.
+        estimator.InvalidPoseError: A pose that is not a rigid transform (named with its index).
+    """
+    cfg = config or KinematicConfig()
+    T_og = _check_poses(T_object_grasps, "T_object_grasps")
+    T_placed = _check_poses(T_ref_object_placed, "T_ref_object_placed")
+    T_assumed = _check_poses(T_ref_object_assumed, "T_ref_object_assumed")
+    B, N = len(T_placed), len(T_og)
+    noise = np.asarray(pinned_noise, dtype=float)
+    if T_assumed.shape[0] != B or noise.shape != (B, N, 3):
+        raise SimConfigError(
+            f"{B} placed poses need {B} assumed poses and noise of shape ({B}, {N}, 3), got "
+            f"{T_assumed.shape[0]} and {noise.shape}"
+        )
+    T_go = kernels.inverse(T_og)
+
+    # Grasp 1: the jaw stays where commanded, the object moves within the pinned coordinates.
+    T_cmd = T_assumed @ T_og[0]
+    F = kernels.free_part(kernels.inverse(T_cmd) @ T_placed @ T_og[0])
+    T_true = T_cmd @ F @ T_go[0]
+
+    real = np.empty((B, N, 4, 4))
+    commanded = np.empty((B, N, 4, 4))
+    measured = np.empty((B, N, 4, 4))
+    for k in range(N):
+        T_ref_contact = T_true @ T_og[k]
+        if k == 0:
+            T_real = T_cmd
+        else:
+            T_cmd = measured[:, k - 1] @ T_go[k - 1] @ T_og[k]
+            n_true = T_ref_contact[:, :3, 1]
+            T_real = np.zeros((B, 4, 4))
+            T_real[:, :3, :3] = _tilt_many(T_cmd[:, :3, :3], n_true)
+            p_cmd = T_cmd[:, :3, 3]
+            slide = np.sum(n_true * (T_ref_contact[:, :3, 3] - p_cmd), axis=1)
+            T_real[:, :3, 3] = p_cmd + n_true * slide[:, None]
+            T_real[:, 3, 3] = 1.0
+        # Noise enters the pinned tangent coordinates, so that the model's residual at the
+        # truth is exactly the drawn noise; the free coordinates are kept as conformed.
+        xi = kernels.se3_log(kernels.inverse(T_ref_contact) @ T_real)
+        xi[:, _PINNED] = noise[:, k]
+        measured[:, k] = T_ref_contact @ kernels.se3_exp(xi)
+        real[:, k], commanded[:, k] = T_real, T_cmd
+    observations = observations_from_arrays(
+        T_og, measured, commanded, sigma_translation=cfg.sigma_translation,
+        sigma_rotation=cfg.sigma_rotation, arms=[cfg.arms[k % len(cfg.arms)] for k in range(N)],
+    )
+    return tuple(
+        KinematicTrial(
+            observations=observations[b],
+            T_ref_object_true=T_true[b],
+            T_ref_object_placed=T_placed[b],
+            T_ref_object_assumed=T_assumed[b],
+            T_ref_grasp_true=real[b],
+            T_ref_grasp_commanded=commanded[b],
+        )
+        for b in range(B)
     )
 
 

@@ -10,7 +10,13 @@ import estimator
 from estimator import se3
 from planning.paper_grasps import paper_grasps
 from sim.errors import SimError
-from sim.kinematic import KinematicConfig, free_part, simulate_grasps
+from sim.kinematic import (
+    KinematicConfig,
+    draw_errors,
+    free_part,
+    simulate_grasps,
+    simulate_trials,
+)
 
 NOISE_FREE = KinematicConfig(noise_translation=0.0, noise_rotation=0.0)
 
@@ -114,3 +120,58 @@ def test_handover_readings_are_the_carried_sequence_of_the_trial(rng):
     np.testing.assert_array_equal(biased.T_world_base_true["b"], bases["b"])
     with pytest.raises(SimError, match="arms \\['b'\\] have no base pose"):
         simulate_handover_readings(paper_grasps("l_bar"), rng, {"a": bases["a"]})
+
+
+@pytest.mark.parametrize("obj", ["l_bar", "diamond_l"])
+def test_the_batch_is_the_single_trial_model_on_the_same_draws(obj, rng):
+    grasps, cfg = paper_grasps(obj), KinematicConfig()
+    seeds = rng.integers(2**32, size=40)
+    singles = [simulate_grasps(grasps, np.random.default_rng(s), T_ref_object_placed=P,
+                               config=cfg)
+               for s, P in zip(seeds, [random_pose(rng) for _ in seeds], strict=True)]
+    draws = [draw_errors(np.random.default_rng(s), len(grasps), cfg) for s in seeds]
+    placed = np.array([t.T_ref_object_placed for t in singles])
+    assumed = np.array([P @ se3.exp(xi) for P, (xi, _) in zip(placed, draws, strict=True)])
+    batch = simulate_trials(grasps, placed, assumed, np.array([n for _, n in draws]),
+                            config=cfg)
+    assert len(batch) == len(singles)
+    sigma = [cfg.sigma_rotation, cfg.sigma_rotation, cfg.sigma_translation]
+    for a, b, (_, noise) in zip(singles, batch, draws, strict=True):
+        for name in ("T_ref_object_true", "T_ref_object_assumed", "T_ref_grasp_true",
+                     "T_ref_grasp_commanded"):
+            np.testing.assert_allclose(getattr(b, name), getattr(a, name), atol=1e-14,
+                                       err_msg=name)
+        for oa, ob in zip(a.observations, b.observations, strict=True):
+            np.testing.assert_allclose(ob.T_ref_grasp, oa.T_ref_grasp, atol=1e-14)
+            np.testing.assert_allclose(ob.T_ref_grasp_commanded, oa.T_ref_grasp_commanded,
+                                       atol=1e-14)
+            assert (ob.arm, ob.sigma_translation) == (oa.arm, oa.sigma_translation)
+        # The drawn noise is the (whitened) residual at the truth, as for one trial.
+        r = [estimator.grasp_residual(b.T_ref_object_true, o) for o in b.observations]
+        np.testing.assert_allclose(np.array(r) * sigma, noise, atol=1e-12)
+
+
+def test_draw_errors_draws_in_the_single_trial_order():
+    cfg = KinematicConfig()
+    a, b = np.random.default_rng(3), np.random.default_rng(3)
+    xi, noise = draw_errors(a, 3, cfg)
+    ref = np.concatenate([b.normal(scale=cfg.placement_sigma_rotation, size=3),
+                          b.normal(scale=cfg.placement_sigma_position, size=3)])
+    np.testing.assert_array_equal(xi, ref)
+    std = [cfg.noise_rotation, cfg.noise_rotation, cfg.noise_translation]
+    np.testing.assert_array_equal(noise, [b.normal(size=3) * std for _ in range(3)])
+    assert draw_errors(a, 2, cfg, placement=False)[0] is None
+
+
+def test_simulate_trials_names_a_bad_input():
+    grasps = paper_grasps("l_bar")
+    placed = np.tile(np.eye(4), (4, 1, 1))
+    noise = np.zeros((4, 3, 3))
+    bad = placed.copy()
+    bad[2, 0, 0] = 1.1
+    with pytest.raises(estimator.InvalidPoseError, match=r"T_ref_object_assumed\[2\] rotation"):
+        simulate_trials(grasps, placed, bad, noise)
+    with pytest.raises(SimError, match=r"noise of shape \(4, 3, 3\), got 4 and \(4, 2, 3\)"):
+        simulate_trials(grasps, placed, placed, noise[:, :2])
+    with pytest.raises(SimError, match=r"T_ref_object_placed must have shape \(B, 4, 4\)"):
+        simulate_trials(grasps, np.eye(4), placed, noise)

@@ -19,6 +19,7 @@ from multiprocessing import get_context
 import numpy as np
 
 from estimator import CalibrationResult, se3
+from estimator.stats import chi2_ppf
 from sim.mujoco.error_model import ErrorModel
 
 __all__ = ["MethodSummary", "StudyRun", "format_study", "run_error_study", "summarize"]
@@ -118,8 +119,6 @@ GATE = 1e-3
 
 def summarize(runs: Sequence[StudyRun]) -> dict[str, MethodSummary]:
     """Per method the :class:`MethodSummary` of the successful runs."""
-    from scipy import stats
-
     ok = [r for r in runs if r.outcome == "success"]
     out: dict[str, MethodSummary] = {}
     if not ok:
@@ -128,7 +127,7 @@ def summarize(runs: Sequence[StudyRun]) -> dict[str, MethodSummary]:
         E = np.array([r.errors[name] for r in ok])
         dp = np.array([r.mean_position[name] for r in ok])
         n = len(ok)
-        ci = (float(stats.chi2.ppf(0.025, 6 * n) / n), float(stats.chi2.ppf(0.975, 6 * n) / n))
+        ci = (float(chi2_ppf(0.025, 6 * n) / n), float(chi2_ppf(0.975, 6 * n) / n))
         gate = np.array([r.p_values.get(name, 1.0) >= GATE for r in ok])
         nees_c = math.nan
         if all(name in r.covariances for r in ok):

@@ -30,15 +30,14 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
-from scipy import stats
-from scipy.spatial.transform import Rotation
 
 import estimator
 from estimator import kernels, se3
 from estimator.measurement import stacked_residuals
+from estimator.stats import chi2_sf
 from planning.paper_grasps import jaw_frame, paper_grasps
 from sim.errors import SimConfigError
-from sim.kinematic import KinematicConfig, simulate_grasps
+from sim.kinematic import KinematicConfig, draw_errors, simulate_trials
 
 __all__ = [
     "MethodStats",
@@ -215,7 +214,7 @@ def _detect(
     dof = 3 * chi2.size - 6
     if dof <= 0:
         return False, False
-    detected = bool(stats.chi2.sf(float(np.sum(chi2)), dof) < 1.0 - confidence)
+    detected = bool(chi2_sf(dof, float(np.sum(chi2))) < 1.0 - confidence)
     return detected, detected and int(np.argmax(chi2)) == slip_index
 
 
@@ -238,11 +237,19 @@ def _run_chunk(
         m: {"dp": [], "dr": [], "nees": [], "time": [], "det": [], "ident": [], "fail": []}
         for m in methods
     }
-    trials, truths = [], []
+    placed, errors, noises = [], [], []
     for _ in range(n):
-        R = Rotation.random(random_state=rng).as_matrix()
+        R = se3.random_rotation(rng)  # drawn before the position: the order fixes the numbers
         p = center + rng.uniform(-config.workspace_half_width, config.workspace_half_width, 3)
-        trial = simulate_grasps(grasps, rng, T_ref_object_placed=se3.make_pose(R, p), config=kin)
+        placed.append(se3.make_pose(R, p))
+        xi, noise = draw_errors(rng, len(grasps), kin)
+        errors.append(xi)
+        noises.append(noise)
+    T_placed = np.array(placed)
+    simulated = simulate_trials(grasps, T_placed, T_placed @ kernels.se3_exp(np.array(errors)),
+                                np.array(noises), config=kin)
+    trials, truths = [], []
+    for trial in simulated:
         obs = list(trial.observations)
         if config.slip_index is not None:
             k = config.slip_index

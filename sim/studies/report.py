@@ -9,8 +9,7 @@ from __future__ import annotations
 
 import math
 
-from scipy.stats import chi2
-
+from estimator.stats import chi2_ppf
 from sim.studies.monte_carlo import MonteCarloResult
 from sim.studies.sweeps import Sweep
 
@@ -36,9 +35,9 @@ def sampling_ranges(n_trials: int, level: float = 0.95) -> tuple[tuple[float, fl
     """
     tail = (1.0 - level) / 2.0
     k = 3 * n_trials
-    ratio = (math.sqrt(chi2.ppf(tail, k) / k), math.sqrt(chi2.ppf(1.0 - tail, k) / k))
+    ratio = (math.sqrt(chi2_ppf(tail, k) / k), math.sqrt(chi2_ppf(1.0 - tail, k) / k))
     d = 6 * n_trials
-    nees = (chi2.ppf(tail, d) / n_trials, chi2.ppf(1.0 - tail, d) / n_trials)
+    nees = (chi2_ppf(tail, d) / n_trials, chi2_ppf(1.0 - tail, d) / n_trials)
     return ratio, nees
 
 
