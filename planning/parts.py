@@ -16,21 +16,24 @@ grasps and estimated poses stay in the frame of the user's CAD file.
 
 from __future__ import annotations
 
+import importlib
 import os
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-import trimesh
 
-from planning.antipodal import plan_grasps
 from planning.errors import MeshError, UnknownObjectError
 from planning.gripper import HandE
-from planning.grouping import group_by_axis
-from planning.objects import check_mesh, diamond_l, l_bar, load_mesh
 from planning.paper_grasps import paper_grasps
-from planning.shapes import hex_prism, rounded_bracket, stepped_block, t_bar, z_bracket
-from planning.triplets import rank_triplets
+
+if TYPE_CHECKING:
+    import trimesh
+
+# trimesh (with scipy.spatial and networkx) takes about a second to import: the registry, its
+# names and the paper's triplets do not need it, so the CLI's option parsing and `regrasp
+# compare` on a paper part never load it. The mesh code is imported where a mesh is made.
 
 __all__ = ["BUILTIN_PARTS", "Part", "PartSpec", "get_part", "load_part", "part_from_mesh",
            "part_names", "part_triplet", "resolve_part"]
@@ -77,23 +80,45 @@ class PartSpec:
     paper: bool = False
 
 
+def _built_by(module: str, name: str) -> Callable[[], trimesh.Trimesh]:
+    """The mesh builder ``module.name``, imported at its first call."""
+
+    def build() -> trimesh.Trimesh:
+        return getattr(importlib.import_module(module), name)()
+
+    build.__name__ = build.__qualname__ = name
+    build.__doc__ = f"``{module}.{name}()``: a fresh mesh, metres."
+    return build
+
+
 #: The built-in parts: name -> :class:`PartSpec`. Add a part here and the
 #: planner, ``regrasp plan|simulate|compare|table1 --object``, Table I and the benchmarks know it.
 BUILTIN_PARTS: dict[str, PartSpec] = {
-    "l_bar": PartSpec("L", l_bar, "the paper's L bar, square 25 mm section: orthogonal triplet",
-                    paper=True),
-    "diamond_l": PartSpec("TL", diamond_l, "the paper's L bar with a 75 deg rhombus section",
-                        paper=True),
-    "t_bar": PartSpec("T", t_bar, "inverted T, 120 x 100 x 25 mm: three orthogonal axes, "
-                      "the flange grasped on its wings beside the stem"),
-    "hex_prism": PartSpec("HEX", hex_prism, "hexagonal prism, 30 mm across flats, 45 mm long: "
-                        "coplanar side axes 60 deg apart, the end faces make it span 3-D"),
-    "z_bracket": PartSpec("Z", z_bracket, "Z-shaped 25 mm plate lying flat, 20 mm wide "
-                          "flanges and a 60 deg web: a non-orthogonal triplet (60 deg)"),
-    "stepped_block": PartSpec("S", stepped_block, "120 x 40 mm block with a 45 mm step: "
-                              "grasps up to 45 mm wide, near the 50 mm stroke"),
-    "rounded_bracket": PartSpec("RL", rounded_bracket, "the square L bar with a 10 mm concave "
-                              "fillet in its inner corner: a curved surface (CoACD)"),
+    "l_bar": PartSpec(
+        "L", _built_by("planning.objects", "l_bar"),
+        "the paper's L bar, square 25 mm section: orthogonal triplet", paper=True),
+    "diamond_l": PartSpec(
+        "TL", _built_by("planning.objects", "diamond_l"),
+        "the paper's L bar with a 75 deg rhombus section", paper=True),
+    "t_bar": PartSpec(
+        "T", _built_by("planning.shapes", "t_bar"),
+        "inverted T, 120 x 100 x 25 mm: three orthogonal axes, the flange grasped on its wings "
+        "beside the stem"),
+    "hex_prism": PartSpec(
+        "HEX", _built_by("planning.shapes", "hex_prism"),
+        "hexagonal prism, 30 mm across flats, 45 mm long: coplanar side axes 60 deg apart, the "
+        "end faces make it span 3-D"),
+    "z_bracket": PartSpec(
+        "Z", _built_by("planning.shapes", "z_bracket"),
+        "Z-shaped 25 mm plate lying flat, 20 mm wide flanges and a 60 deg web: a non-orthogonal "
+        "triplet (60 deg)"),
+    "stepped_block": PartSpec(
+        "S", _built_by("planning.shapes", "stepped_block"),
+        "120 x 40 mm block with a 45 mm step: grasps up to 45 mm wide, near the 50 mm stroke"),
+    "rounded_bracket": PartSpec(
+        "RL", _built_by("planning.shapes", "rounded_bracket"),
+        "the square L bar with a 10 mm concave fillet in its inner corner: a curved surface "
+        "(CoACD)"),
 }
 
 
@@ -144,6 +169,8 @@ def part_from_mesh(mesh: trimesh.Trimesh, *, name: str = "mesh", rest: int | Non
         MeshError: A mesh that fails the checks, or ``rest`` beyond the stable poses (the
             message lists their probabilities).
     """
+    from planning.objects import check_mesh
+
     check_mesh(mesh)
     if rest is None:
         T = _lift(mesh)
@@ -164,6 +191,8 @@ def load_part(path: str | os.PathLike, *, scale: float | None = None, rest: int 
     Raises:
         MeshError: Unreadable file, failed checks or a bad ``rest``.
     """
+    from planning.objects import load_mesh
+
     return part_from_mesh(load_mesh(path, scale=scale), name=os.path.splitext(
         os.path.basename(os.fspath(path)))[0], rest=rest)
 
@@ -175,6 +204,8 @@ def resolve_part(obj: str | trimesh.Trimesh | Part) -> Part:
         planning.errors.UnknownObjectError: An unknown name.
         MeshError: A mesh that fails the checks, or another type.
     """
+    import trimesh
+
     if isinstance(obj, Part):
         return obj
     if isinstance(obj, trimesh.Trimesh):
@@ -185,7 +216,7 @@ def resolve_part(obj: str | trimesh.Trimesh | Part) -> Part:
                     f"{type(obj).__name__}")
 
 
-def part_triplet(part: Part, rng: np.random.Generator, *, gripper: HandE | None = None,
+def part_triplet(part: Part | str, rng: np.random.Generator, *, gripper: HandE | None = None,
                  samples: int = 600) -> np.ndarray:
     """The part's grasp triplet: the paper's where it has one, else the planner's best.
 
@@ -193,7 +224,8 @@ def part_triplet(part: Part, rng: np.random.Generator, *, gripper: HandE | None 
     by jaw axis, each group represented by the grasp closest to its mean axis.
 
     Args:
-        part: The part.
+        part: The part, or a built-in part's name (for a paper part its mesh is then never
+            built, nor trimesh imported).
         rng: Seeds the grasp sampler (unused for a paper triplet).
         gripper: The gripper; default :class:`planning.gripper.HandE`.
         samples: Surface samples of the grasp planner.
@@ -204,9 +236,19 @@ def part_triplet(part: Part, rng: np.random.Generator, *, gripper: HandE | None 
     Raises:
         PlanningError: No grasp or no spanning triplet on the part (the message says which
             condition failed, with the counts).
+        planning.errors.UnknownObjectError: An unknown name.
     """
+    if isinstance(part, str):
+        spec = BUILTIN_PARTS.get(part)
+        if spec is not None and spec.paper:
+            return paper_grasps(part)
+        part = get_part(part)
     if part.paper_triplet is not None:
         return np.array(part.paper_triplet, dtype=float)
+    from planning.antipodal import plan_grasps
+    from planning.grouping import group_by_axis
+    from planning.triplets import rank_triplets
+
     groups = group_by_axis(plan_grasps(part.mesh, gripper or HandE(), rng, n_samples=samples))
     best = rank_triplets(groups)[0]
     return np.array([g.representative.T_object_grasp for g in best.groups])

@@ -301,6 +301,18 @@ def test_import_planning_imports_no_matplotlib():
     assert out == ["False"]
 
 
+def test_the_cli_starts_without_the_mesh_the_cell_or_the_back_ends():
+    # Every subcommand's parser is built at start: none may pull in trimesh (~1 s), MuJoCo,
+    # pinocchio, GTSAM or scipy.stats; `regrasp compare` on a paper part needs none of them.
+    heavy = ("trimesh", "mujoco", "pinocchio", "gtsam", "casadi", "scipy.stats", "scipy.spatial")
+    out = _fresh(
+        "import sys\nfrom sim.cli import build_parser\nbuild_parser()\n"
+        "from planning.parts import part_triplet\nprint(part_triplet('diamond_l', None).shape)\n"
+        f"print([m for m in {heavy!r} if m in sys.modules])"
+    )
+    assert out == ["(3,", "4,", "4)", "[]"]
+
+
 def test_diagnostics_are_computed_on_first_access_and_survive_pickle():
     rng = np.random.default_rng(115)
     obs = _trials(rng, paper_grasps("l_bar"), 1)[0]

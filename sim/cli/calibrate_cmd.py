@@ -11,7 +11,6 @@ import numpy as np
 
 import estimator
 from estimator import se3
-from sim.calibration_file import dumps_calibration
 from sim.errors import CalibrationFileError
 
 __all__ = ["add_parser", "run"]
@@ -39,6 +38,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace, out: IO[str]) -> int:
     """Run the subcommand; returns the exit code."""
+    from sim.calibration_file import dumps_calibration  # GTSAM's results: not with the CLI
+
     logs = [estimator.load_log(path) for path in args.logs]
     bases = None
     for path, log in zip(args.logs, logs, strict=True):

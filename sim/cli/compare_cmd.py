@@ -15,8 +15,8 @@ from sim.cli.common import (
     add_executor_arguments,
     add_part_arguments,
     make_executor,
+    mesh_part_from_args,
     out_dir,
-    part_from_args,
     part_name,
     progress_bar,
 )
@@ -61,8 +61,10 @@ def run(args: argparse.Namespace, out: IO[str]) -> int:
         n_trials=args.trials, seed=args.seed,
         noise_translation=args.noise_mm * 1e-3, noise_rotation=math.radians(args.noise_deg),
     )
-    # The paper's triplet for the paper's objects, else the part's best planned triplet.
-    grasps = part_triplet(part_from_args(args), np.random.default_rng(args.seed))
+    # The paper's triplet for the paper's objects (by name: no mesh is built, nor trimesh
+    # imported), else the part's best planned triplet.
+    part = mesh_part_from_args(args)
+    grasps = part_triplet(args.object if part is None else part, np.random.default_rng(args.seed))
     # No MuJoCo, no rendering: forked workers (Linux) start with this process's modules.
     with make_executor(args, fork=True) as executor, \
             progress_bar(args.trials, "compare") as advance:

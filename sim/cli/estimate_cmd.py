@@ -11,7 +11,6 @@ import numpy as np
 
 import estimator
 from estimator import PoseEstimate
-from sim.calibration_file import calibrate_log, load_calibration
 from sim.cli.common import display_rotation_vector
 from sim.cli.serialize import estimate_to_dict, to_jsonable
 
@@ -97,6 +96,8 @@ def report_log(path: str, out: IO[str], *, method: str = "all", robust: str | No
     """
     log = estimator.load_log(path)
     if calibration:
+        from sim.calibration_file import calibrate_log, load_calibration  # imports GTSAM
+
         log = calibrate_log(log, load_calibration(calibration))
     if method == "all":
         methods = list(estimator.METHODS) + (["handover_graph"] if log.measured else [])

@@ -5,19 +5,20 @@ from __future__ import annotations
 import argparse
 import json
 import math
-from typing import IO, Any
+from typing import IO, TYPE_CHECKING, Any
 
 import numpy as np
 
 import estimator
 import planning
-from planning.dual_arm import DualArmCell, yaw_pose
 from planning.errors import NoHandoverPlanError
-from planning.handover import RegraspPlan, plan_handover
-from planning.parts import Part
-from planning.plan_visual import export_plan_glb, plot_plan_png
 from sim.cli.common import add_part_arguments, out_dir, part_from_args, with_suggestion
 from sim.cli.serialize import to_jsonable
+
+if TYPE_CHECKING:
+    from planning.dual_arm import DualArmCell
+    from planning.handover import RegraspPlan
+    from planning.parts import Part
 
 __all__ = ["add_parser", "plan_summary", "run", "table_pose"]
 
@@ -51,6 +52,8 @@ def table_pose(part: Part, cell: DualArmCell, yaw: float) -> np.ndarray:
     its own ``z = 0`` face, a user's mesh on a stable pose), turned by ``yaw`` about the
     vertical.
     """
+    from planning.dual_arm import yaw_pose
+
     x, y, _ = cell.pick_center
     return yaw_pose(x, y, cell.table_top_z, yaw) @ part.T_table_object
 
@@ -88,6 +91,12 @@ def plan_summary(
 
 def run(args: argparse.Namespace, out: IO[str]) -> int:
     """Run the subcommand; returns the exit code."""
+    # The cell (pinocchio, coal) and the mesh code (trimesh) are imported here, not with the
+    # CLI: every other subcommand starts without them.
+    from planning.dual_arm import DualArmCell
+    from planning.handover import plan_handover
+    from planning.plan_visual import export_plan_glb, plot_plan_png
+
     rng = np.random.default_rng(args.seed)
     part = part_from_args(args)
     mesh = part.mesh

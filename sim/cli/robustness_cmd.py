@@ -15,15 +15,7 @@ from sim.cli.common import (
     progress_bar,
 )
 from sim.errors import SimConfigError
-from sim.studies.robustness import (
-    DEFAULT_LEVELS,
-    Level,
-    load_rows,
-    merge_rows,
-    physical_limit,
-    run_study,
-    write_report,
-)
+from sim.studies.levels import DEFAULT_LEVELS, Level
 
 __all__ = ["add_parser", "run"]
 
@@ -69,6 +61,15 @@ def _level(text: str) -> Level:
 
 def run(args: argparse.Namespace, out: IO[str]) -> int:
     """Run the subcommand; returns the exit code."""
+    # MuJoCo and the planner's cell are imported here, not with the CLI.
+    from sim.studies.robustness import (
+        load_rows,
+        merge_rows,
+        physical_limit,
+        run_study,
+        write_report,
+    )
+
     part = mesh_part_from_args(args)
     objects: list[str | Part] = list(args.objects) if part is None else [part]
     total = len(objects) * len(args.levels) * args.episodes

@@ -10,7 +10,6 @@ from typing import IO
 import numpy as np
 
 import estimator
-from planning.dual_arm import DualArmCell
 from planning.errors import NoHandoverPlanError
 from sim.cli.common import add_part_arguments, out_dir, part_from_args, part_name, with_suggestion
 from sim.cli.estimate_cmd import format_estimate
@@ -59,6 +58,7 @@ def run(args: argparse.Namespace, out: IO[str]) -> int:
     if args.video:
         # Read by mujoco at import: EGL renders headless.
         os.environ.setdefault("MUJOCO_GL", "egl")
+    from planning.dual_arm import DualArmCell
     from sim.mujoco.arm_base_log import dump_arm_base_log
     from sim.mujoco.contact import ContactSettings
     from sim.mujoco.episode import EpisodeConfig, Outcome, plan_episode, run_episode
