@@ -255,10 +255,15 @@ class _Runner:
             self.step()
         self.wait(self.cfg.settle_time)
 
-    def close(self, arm: str, *, admittance: bool, expected_width: float
+    def close(self, arm: str, *, admittance: bool, expected_width: float, speed: float
               ) -> tuple[np.ndarray, np.ndarray, bool]:
-        """Close ``arm``'s gripper; returns times, TCP wrenches and whether it converged."""
+        """Close ``arm``'s gripper; returns times, TCP wrenches and whether it converged.
+
+        ``speed``: finger speed of this closing, m/s per finger (the gripper's own speed, for
+        its other motions, is restored by the caller).
+        """
         cfg, grip, servo, adm = self.cfg, self.grip[arm], self.servo[arm], self.adm[arm]
+        grip.speed = speed
         grip.set_width(0.0)
         if admittance:
             adm.start(servo.q_target)
@@ -503,8 +508,13 @@ def _grasp(r: _Runner, arm: str, step, cfg: EpisodeConfig, *, admittance: bool,
            holder: str | None) -> GraspRecord:
     r.sync()
     T_held0 = r.object_in_hand(holder) if holder is not None else None
-    times, wrenches, converged = r.close(arm, admittance=admittance,
-                                         expected_width=step.grasp.width)
+    # Closing on a part the other hand holds: slower, the first pad's push turns it in that hand.
+    speed = cfg.finger_speed if holder is None else cfg.handover_finger_speed
+    try:
+        times, wrenches, converged = r.close(arm, admittance=admittance,
+                                             expected_width=step.grasp.width, speed=speed)
+    finally:
+        r.grip[arm].speed = cfg.finger_speed
     r.wait(cfg.settle_time)
     r.sync()
     disturbance = (np.zeros(2) if T_held0 is None

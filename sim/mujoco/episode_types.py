@@ -69,7 +69,12 @@ class EpisodeConfig:
             the admittance law, Hz (:class:`sim.mujoco.admittance.WrenchFilter`; 0: unfiltered). The
             recorded ``GraspRecord.wrenches`` are the unfiltered readings.
         grip_force: Finger force limit while closed, N.
-        finger_speed: Finger speed, m/s per finger.
+        finger_speed: Finger speed, m/s per finger (opening, and closing on the part on the
+            table).
+        handover_finger_speed: Finger speed while closing on the part the other hand holds,
+            m/s per finger. The first pad to touch pushes the held part; at 0.05 m/s the
+            ``z_bracket``'s 20 mm flange turned 0.11-0.17 deg in hand b on grasp 3 (seeds 623,
+            630, 634, 637, ``SLIPPED``), at 0.025 m/s 0.0003-0.0016 deg (docs/objects.md).
         joint_speed: Peak joint speed of the planned motions, rad/s.
         carry_speed: Peak joint speed while arm b carries the object to the pose of grasp 3,
             rad/s. Slower than ``joint_speed``: hand b's pads hold a part they have just
@@ -168,6 +173,7 @@ class EpisodeConfig:
     wrench_filter_hz: float = 0.0
     grip_force: float = 40.0
     finger_speed: float = 0.05
+    handover_finger_speed: float = 0.025
     joint_speed: float = 1.5
     carry_speed: float = 0.1
     fourth_carry_speed: float = 0.1
@@ -220,7 +226,7 @@ class EpisodeConfig:
                 raise SimConfigError(f"EpisodeConfig.{name} must be None or finite and >= 0, "
                                      f"got {v!r}")
         for name in ("stiffness", "mass", "inertia", "grip_force", "joint_speed", "carry_speed",
-                     "fourth_carry_speed", "finger_speed",
+                     "fourth_carry_speed", "finger_speed", "handover_finger_speed",
                      "close_timeout", "sigma_translation", "sigma_rotation", "ik_tolerance",
                      "planner_samples", "plan_belief_samples"):
             if not getattr(self, name) > 0:
