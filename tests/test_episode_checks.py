@@ -45,8 +45,10 @@ def test_a_slide_in_the_holding_hand_between_readings_ends_slipped():
     cell = DualArmCell()
     plan = plan_episode(l_bar(), cell, np.random.default_rng(1))
     creep = ContactSettings(friction=(0.08, 4e-3, 1e-6), object_friction=(0.08, 4e-3, 1e-6))
+    # The closings at the speed of that day (0.05 m/s; now 0.025 on a held part) push hand b's
+    # part as they did then.
     r = run_episode("l_bar", seed=1, plan=plan, contact=creep, joint_speed=2.5,
-                    settle_time=0.1, min_motion_time=0.2)
+                    settle_time=0.1, min_motion_time=0.2, handover_finger_speed=0.05)
     assert r.outcome is Outcome.SLIPPED and "sensed" in r.message
     assert r.checks.holder_slide[2] > 2.5e-4 and np.all(np.abs(r.checks.width_error) < 1e-4)
     assert 0.5e-3 < r.slip[0] < 1e-3  # MuJoCo's truth: moved, below the 1 mm truth threshold
@@ -56,11 +58,24 @@ def test_a_turn_in_the_holding_hand_the_slide_sensor_misses_ends_slipped():
     # Diamond L, seed 500014, 5 mm / 5 deg (2026-12-23): hand a's closing of grasp 3 turned the
     # part 0.38 deg in hand b's pads about the contact centre. The mean slide at the contacts
     # stayed at 0.04 mm, the episode ended SUCCESS and the estimate was 0.69 mm / 0.19 deg off.
+    # That closing ran at 0.05 m/s, kept here to make the turn (the default, 0.025 m/s on a
+    # held part, does not turn it: the next test).
     r = run_episode("diamond_l", 500014, placement_sigma_position=0.005,
-                    placement_sigma_yaw=math.radians(5))
+                    placement_sigma_yaw=math.radians(5), handover_finger_speed=0.05)
     assert r.outcome is Outcome.SLIPPED and "turning" in r.message, r.message
     assert r.checks.holder_slide[2] < 2.5e-4  # the slide sensor alone passes it
     # The sensor reads what MuJoCo's truth says the part did in hand b during that closing.
     truth = r.grasps[2].holder_disturbance[1]
     assert truth > math.radians(0.3)
     assert abs(r.checks.holder_turn[2] - truth) < 0.05 * truth
+
+
+def test_closing_slowly_on_a_held_part_does_not_turn_it():
+    # The episode above at the default handover_finger_speed: the first pad's push no longer
+    # turns the part in hand b, and the estimate is at the usual accuracy.
+    r = run_episode("diamond_l", 500014, placement_sigma_position=0.005,
+                    placement_sigma_yaw=math.radians(5))
+    assert r.outcome is Outcome.SUCCESS, r.message
+    assert r.grasps[2].holder_disturbance[1] < math.radians(0.03)  # 0.38 deg at 0.05 m/s
+    D = np.linalg.inv(r.T_ref_object_true) @ r.estimates["gtsam"].T_ref_object
+    assert np.linalg.norm(D[:3, 3]) < 1e-4
