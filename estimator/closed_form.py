@@ -285,40 +285,41 @@ def estimate_paper(
     _, T_ref_g2_cmd, T_ref_g3_cmd = commanded_poses(observations)
     assert T_ref_g2_cmd is not None and T_ref_g3_cmd is not None  # k > 0 always derivable
 
+    # ndarray.dot, not @: numpy 2.4's matmul costs 2.4 µs on a 3 x 3, dot 0.6.
     # (3)-(4): the object pose if grasp 1 had moved nothing.
     T_g1_object_sim = se3.inverse(o1.T_object_grasp)
-    T_ref_object_ideal1 = o1.T_ref_grasp @ T_g1_object_sim
+    T_ref_object_ideal1 = o1.T_ref_grasp.dot(T_g1_object_sim)
     r_g1 = o1.T_ref_grasp[:3, :3]
 
     # (7): the spin about grasp 1's jaw axis (its y axis), from grasp 2's rotation difference.
     R_ref_g2 = o2.T_ref_grasp[:3, :3]
-    R_diff = R_ref_g2 @ T_ref_g2_cmd[:3, :3].T
-    theta = float(se3.log(se3.make_pose(R_diff, np.zeros(3)))[:3] @ r_g1[:, 1])
+    R_diff = R_ref_g2.dot(T_ref_g2_cmd[:3, :3].T)
+    theta = float(se3.log(se3.make_pose(R_diff, np.zeros(3)))[:3].dot(r_g1[:, 1]))
     # (5), (6), (8): R_err about a reference-frame axis, composed on the left.
     R_err = se3.exp([*(theta * r_g1[:, 1]).tolist(), 0.0, 0.0, 0.0])[:3, :3]  # np.r_: 40 µs
-    R_ref_object = R_err @ T_ref_object_ideal1[:3, :3]
+    R_ref_object = R_err.dot(T_ref_object_ideal1[:3, :3])
 
     # (9): the object's planned pose relative to grasp 2.
     T_g2_object_sim = se3.inverse(o2.T_object_grasp)
     # (12), (11): the relative position corrected with the identified rotation.
-    R_g2_object_real = R_ref_g2.T @ R_ref_object
-    p_g2_object_real = R_g2_object_real @ T_g2_object_sim[:3, :3].T @ T_g2_object_sim[:3, 3]
+    R_g2_object_real = R_ref_g2.T.dot(R_ref_object)
+    p_g2_object_real = R_g2_object_real.dot(T_g2_object_sim[:3, :3].T.dot(T_g2_object_sim[:3, 3]))
     # (10): the object position if grasp 2 had moved nothing in its pad plane.
-    p_ref_object_ideal2 = o2.T_ref_grasp[:3, 3] + R_ref_g2 @ p_g2_object_real
+    p_ref_object_ideal2 = o2.T_ref_grasp[:3, 3] + R_ref_g2.dot(p_g2_object_real)
 
     # (15): the one direction allowed by both pad planes.
     n1 = _cross(r_g1[:, 0], r_g1[:, 2])
     n2 = _cross(R_ref_g2[:, 0], R_ref_g2[:, 2])
     d = _cross(n1, n2)
-    d /= math.sqrt(float(d @ d))
+    d /= math.sqrt(float(d.dot(d)))
 
     # (17): the slide from grasp 3's displacement by admittance.
     dp3 = o3.T_ref_grasp[:3, 3] - T_ref_g3_cmd[:3, 3]
     if eq17 == "printed":
-        eps = float(d @ dp3)
+        eps = float(d.dot(dp3))
     else:
         n3 = o3.T_ref_grasp[:3, 1]
-        eps = float(n3 @ dp3) / float(n3 @ d)
+        eps = float(n3.dot(dp3)) / float(n3.dot(d))
     # (16)
     p_ref_object = p_ref_object_ideal2 + eps * d
     T = se3.make_pose(R_ref_object, p_ref_object)
