@@ -15,7 +15,7 @@ import numpy as np
 
 from planning.errors import ConfigError
 from planning.types import Grasp, Triplet
-from planning.uncertainty import PlacementBelief
+from planning.uncertainty import PlacementBelief, check_contact_options
 
 __all__ = ["GraspStep", "HandoverConfig", "Motion", "RegraspPlan"]
 
@@ -147,16 +147,9 @@ class HandoverConfig:
         if not (0.0 <= self.min_success_probability <= 1.0):
             raise ConfigError(f"min_success_probability must be in [0, 1], got "
                               f"{self.min_success_probability!r}")
-        if not (np.isfinite(self.approach_margin) and self.approach_margin >= 0):
-            raise ConfigError(f"approach_margin must be >= 0 m, got {self.approach_margin!r}")
-        if self.seat_margin is not None and not (np.isfinite(self.seat_margin)
-                                                 and self.seat_margin >= 0):
-            raise ConfigError(f"seat_margin must be >= 0 m or None, got {self.seat_margin!r}")
-        if not (np.isfinite(self.seat_tolerance) and self.seat_tolerance > 0):
-            raise ConfigError(f"seat_tolerance must be > 0 m, got {self.seat_tolerance!r}")
-        if not (0.0 < self.min_contact_fraction <= 1.0):
-            raise ConfigError(f"min_contact_fraction must be in (0, 1], got "
-                              f"{self.min_contact_fraction!r}")
+        check_contact_options(min_contact_fraction=self.min_contact_fraction,
+                              approach_margin=self.approach_margin,
+                              seat_margin=self.seat_margin, seat_tolerance=self.seat_tolerance)
         if self.robust_window < 1:
             raise ConfigError(f"robust_window must be >= 1, got {self.robust_window!r}")
         if self.subtree_budget < 1:

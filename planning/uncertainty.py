@@ -54,6 +54,7 @@ __all__ = [
     "RobustChecker",
     "StepCheck",
     "certify",
+    "check_contact_options",
     "conform",
     "first_step",
     "next_step",
@@ -164,6 +165,26 @@ def propagate(free_prev: np.ndarray, G_prev: np.ndarray, G_next: np.ndarray) -> 
     return A @ free_prev @ B
 
 
+def check_contact_options(*, min_contact_fraction: float, approach_margin: float,
+                          seat_margin: float | None, seat_tolerance: float) -> None:
+    """Check :class:`RobustChecker`'s contact options (also run by ``HandoverConfig``).
+
+    :class:`planning.plan.HandoverConfig` checks them when it is built, before any search.
+
+    Raises:
+        ConfigError: The first option out of its range, named with its value.
+    """
+    if not (0.0 < min_contact_fraction <= 1.0):
+        raise ConfigError(f"min_contact_fraction must be in (0, 1], got "
+                          f"{min_contact_fraction!r}")
+    if not (np.isfinite(approach_margin) and approach_margin >= 0):
+        raise ConfigError(f"approach_margin must be >= 0 m, got {approach_margin!r}")
+    if seat_margin is not None and not (np.isfinite(seat_margin) and seat_margin >= 0):
+        raise ConfigError(f"seat_margin must be >= 0 m or None, got {seat_margin!r}")
+    if not (np.isfinite(seat_tolerance) and seat_tolerance > 0):
+        raise ConfigError(f"seat_tolerance must be > 0 m, got {seat_tolerance!r}")
+
+
 @dataclass(frozen=True)
 class StepCheck:
     """Per-sample result of one step's robust checks.
@@ -212,15 +233,9 @@ class RobustChecker:
                  seat_tolerance: float = 2e-5) -> None:
         from planning.antipodal import facet_labels, make_ray_intersector
 
-        if not (0.0 < min_contact_fraction <= 1.0):
-            raise ConfigError(f"min_contact_fraction must be in (0, 1], got "
-                              f"{min_contact_fraction!r}")
-        if not (np.isfinite(approach_margin) and approach_margin >= 0):
-            raise ConfigError(f"approach_margin must be >= 0 m, got {approach_margin!r}")
-        if seat_margin is not None and not (np.isfinite(seat_margin) and seat_margin >= 0):
-            raise ConfigError(f"seat_margin must be >= 0 m or None, got {seat_margin!r}")
-        if not (np.isfinite(seat_tolerance) and seat_tolerance > 0):
-            raise ConfigError(f"seat_tolerance must be > 0 m, got {seat_tolerance!r}")
+        check_contact_options(min_contact_fraction=min_contact_fraction,
+                              approach_margin=approach_margin, seat_margin=seat_margin,
+                              seat_tolerance=seat_tolerance)
         self.mesh, self.gripper = mesh, gripper
         self.approach_distance = float(approach_distance)
         self.approach_margin = float(approach_margin)
