@@ -9,10 +9,13 @@ uncertified), how many plans needed the second try with more grasps (``retried``
 percentile, max) of the handover search (of the try that planned) and of the whole planning.
 Baseline, in the same run: the same search without a belief and with
 the 6 mm approach opening per side of before issue 10 (the subtree budget and the motion-check
-order of issue 10 included) on the first ``--baseline-seeds`` seeds.
+order of issue 10 included) on the first ``--baseline-seeds`` seeds. Each belief level is
+planned twice on the same seeds, with the default search and with the pruned one
+(``HandoverConfig(prune=True)``, ``EpisodeConfig.prune_search``), so their times compare in one
+run; ``--searches`` keeps one of them.
 
-Run: ``python benchmarks/bench_plan_robust.py [--seeds 100] [--first-seed 50000] [--prune]
-[--levels nominal 5mm]`` (``--prune``: the belief levels with ``HandoverConfig(prune=True)``).
+Run: ``python benchmarks/bench_plan_robust.py [--seeds 100] [--first-seed 50000]
+[--levels nominal 5mm] [--searches default pruned]``.
 """
 
 from __future__ import annotations
@@ -38,10 +41,8 @@ def run(obj: str, seeds: range, belief: PlacementBelief | None, cell: DualArmCel
     # The belief levels plan exactly as run_episode does (EpisodeConfig.plan_options); the
     # baseline with the planner's own defaults and no belief.
     kw = (EpisodeConfig(placement_sigma_position=belief.sigma_position,
-                        placement_sigma_yaw=belief.sigma_yaw).plan_options()
+                        placement_sigma_yaw=belief.sigma_yaw, prune_search=prune).plan_options()
           if belief is not None else {})
-    if prune:
-        kw["prune"] = True
     kw["T_table_object"] = part.T_table_object
     search, total, fails, probs = [], [], {"budget": 0, "no plan": 0, "uncertified": 0}, []
     retried = 0
@@ -72,7 +73,7 @@ def row(name: str, r: dict, n: int) -> str:
         return f"{np.median(v):5.2f} {np.percentile(v, 95):5.2f} {v.max():5.2f}"
     f = r["fails"]
     p = f"{r['p'].mean():.3f}" if len(r["p"]) else "  -  "
-    return (f"{name:<34} {n:>5} {f['budget']:>6} {f['no plan']:>7} {f['uncertified']:>5} "
+    return (f"{name:<42} {n:>5} {f['budget']:>6} {f['no plan']:>7} {f['uncertified']:>5} "
             f"{r['retried']:>7} {dist(r['search']):>17} {dist(r['total']):>17} {p:>6}")
 
 
@@ -82,8 +83,9 @@ def main() -> None:
     ap.add_argument("--baseline-seeds", type=int, default=20)
     ap.add_argument("--first-seed", type=int, default=50000)
     ap.add_argument("--objects", nargs="+", default=["l_bar", "diamond_l"])
-    ap.add_argument("--prune", action="store_true",
-                    help="plan with HandoverConfig(prune=True) (the belief levels only)")
+    ap.add_argument("--searches", nargs="+", choices=("default", "pruned"),
+                    default=["default", "pruned"],
+                    help="the handover searches to time at each belief level")
     ap.add_argument("--levels", nargs="+", choices=("nominal", "5mm"),
                     default=["nominal", "5mm"], help="the belief levels to plan at")
     args = ap.parse_args()
@@ -92,7 +94,7 @@ def main() -> None:
         ("nominal", "nominal (exact belief)", PlacementBelief(0.0, 0.0)),
         ("5mm", "belief 5 mm / 5 deg", PlacementBelief(5e-3, math.radians(5))))
         if key in args.levels]
-    print(f"{'object / planner':<34} {'plans':>5} {'budget':>6} {'no plan':>7} {'uncert':>5} "
+    print(f"{'object / planner':<42} {'plans':>5} {'budget':>6} {'no plan':>7} {'uncert':>5} "
           f"{'retried':>7} {'search med p95 max s':>17} {'total med p95 max s':>17} "
           f"{'mean P':>6}")
     for obj in args.objects:
@@ -101,8 +103,10 @@ def main() -> None:
         print(row(f"{obj}: baseline (nominal, 6 mm)", run(obj, base, None, cell), len(base)),
               flush=True)
         for name, belief in levels:
-            print(row(f"{obj}: {name}", run(obj, seeds, belief, cell, prune=args.prune),
-                      len(seeds)), flush=True)
+            for search in args.searches:
+                label = f"{obj}: {name}" + (", pruned" if search == "pruned" else "")
+                print(row(label, run(obj, seeds, belief, cell, prune=search == "pruned"),
+                          len(seeds)), flush=True)
 
 
 if __name__ == "__main__":

@@ -79,11 +79,11 @@ class HandoverConfig:
         prune: Prune with the configuration-free gripper pair test
             (:meth:`planning.dual_arm.DualArmCell.grippers_collide`), check the carry to
             handover 2 lazily and order first grasps by the room they leave the receiving
-            gripper (planner docs). The planning time is bounded much better (worst case over
-            40 seeds 16 s -> 4 s on the diamond L), but the plans differ: on parts whose plans
-            may need arm b to carry the object before grasp 3 it finds more of those (the
-            40 x 30 x 20 mm box: 7 of 10 plans, against 0 of 8), and that carry is where parts
-            slide in hand b (docs/objects.md). Off by default until that carry is made safe.
+            gripper (planner docs). The planning time is bounded much better (L bar at
+            5 mm / 5 deg, 50 seeds: slowest plan 3.2 s against 51 s, the same MuJoCo success),
+            but the plans differ: on the 40 x 30 x 20 mm box it finds plans whose receiving
+            jaw is horizontal at handover 2, and those fail in MuJoCo (seeds 3000-3019: 8 of
+            20 succeed, against 20 of 20; docs/planner.md). Off by default.
         n_grasps: Grasps in the plan: 3 (the paper's sequence a-b-a) or 4 (a-b-a-b: after
             grasp 3, arm ``b`` takes the object back from arm ``a`` (at grasp 3's object pose
             unless ``fourth_jaw_axis`` asks for another), with a grasp of grasp 1's group;

@@ -240,6 +240,14 @@ def test_robustness_writes_table_figures_and_appends(capsys, tmp_path):
     assert rows[0]["error_position"] < 3e-4
 
 
+def test_robustness_and_simulate_take_a_prune_flag():
+    from sim.cli import build_parser
+
+    for cmd in ("robustness", "simulate"):
+        assert build_parser().parse_args([cmd]).prune is False
+        assert build_parser().parse_args([cmd, "--prune"]).prune is True
+
+
 def test_robustness_rejects_a_malformed_level(capsys):
     with pytest.raises(SystemExit) as info:
         main(["robustness", "--levels", "5mm", "--episodes", "1"])

@@ -184,6 +184,19 @@ def test_an_episode_the_planner_cannot_certify_ends_before_any_motion():
     assert r.plan is not None and r.plan.success_probability < 0.99
 
 
+def test_prune_search_reaches_the_planner():
+    # EpisodeConfig(prune_search=True) plans with HandoverConfig(prune=True): on this seed the
+    # gripper pair test drops receivers before they are expanded.
+    part = part_of("l_bar")
+    plans = {flag: plan_episode(part.mesh, DualArmCell(), np.random.default_rng(SEED),
+                                T_table_object=part.T_table_object,
+                                **EpisodeConfig(prune_search=flag).plan_options())[0]
+             for flag in (False, True)}
+    assert EpisodeConfig().plan_options()["prune"] is False
+    assert plans[True].expansions < plans[False].expansions
+    assert plans[True].success_probability > 0
+
+
 def test_robust_plan_at_the_default_placement_carries_probabilities(plan):
     # The default episode plans against its own placement model and reports it per step.
     r = run_episode("l_bar", seed=SEED, **FAST)

@@ -44,6 +44,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="placement samples of each physical limit")
     p.add_argument("--min-plan-probability", type=float, default=0.0,
                    help="requested plan success probability (below it: outcome uncertified)")
+    p.add_argument("--prune", action="store_true",
+                   help="plan with the pruned handover search (bounded planning time on the "
+                   "L objects; worse plans on some parts: docs/planner.md)")
     p.add_argument("--append", action="store_true",
                    help="add to the episodes already in OUT/episodes.json (same object, level "
                    "and seed: replaced) and write the report over all of them")
@@ -76,7 +79,8 @@ def run(args: argparse.Namespace, out: IO[str]) -> int:
     with make_executor(args) as executor, progress_bar(total, "robustness") as advance:
         rows = run_study(objects, args.levels, episodes=args.episodes, seed=args.seed,
                          executor=executor, progress=advance,
-                         min_plan_probability=args.min_plan_probability)
+                         min_plan_probability=args.min_plan_probability,
+                         prune_search=args.prune)
     folder = out_dir(args.out)
     if args.append:
         rows = merge_rows(load_rows(folder / "episodes.json"), rows)

@@ -44,6 +44,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--density", type=float, default=2700.0,
                    help="part density for its mass and inertia, kg/m^3 (default 2700, "
                    "aluminium)")
+    p.add_argument("--prune", action="store_true",
+                   help="plan with the pruned handover search (docs/planner.md)")
     p.add_argument("--out", default="out/simulate", help="output directory")
     p.add_argument("--video", default=None, metavar="FILE",
                    help="write a video of the episode (.mp4 or .gif) into the output directory")
@@ -78,7 +80,8 @@ def run(args: argparse.Namespace, out: IO[str]) -> int:
     # The episode's own planning options (belief, openings, samples), so that the plan is the
     # one run_episode would make.
     config = {"admittance": not args.position_control,
-              "planning_clearance": args.clearance_mm * 1e-3, "contact": contact}
+              "planning_clearance": args.clearance_mm * 1e-3, "contact": contact,
+              "prune_search": args.prune}
     try:
         plan = plan_episode(part.mesh, cell, np.random.default_rng(args.seed),
                             T_table_object=part.T_table_object,

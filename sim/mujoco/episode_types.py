@@ -123,6 +123,12 @@ class EpisodeConfig:
             planned motion, m (:func:`sim.mujoco.episode_setup.plan_episode`).
         robust_planning: Check every candidate grasp against the planner's belief and choose the
             most probable plan (``False``: plan for the nominal pose only, as before issue 10).
+        prune_search: Plan with the pruned handover search (:class:`planning.plan.HandoverConfig`
+            ``prune``). Its planning time is bounded much better on the L objects (5 mm / 5 deg,
+            the same 50 seeds: slowest plan 3.2 s instead of 51 s, the same success), but on the
+            40 x 30 x 20 mm box its plans give more of the receiving grasps with a horizontal
+            jaw, which fail in MuJoCo (box seeds 3000-3019: 8 of 20 against 20 of 20;
+            docs/planner.md). Off by default.
         plan_sigma_position: The planner's belief about the placement slide, m (std or box
             half-width); ``None``: the episode's ``placement_sigma_position``.
         plan_sigma_yaw: Same for the yaw, rad; ``None``: ``placement_sigma_yaw``.
@@ -194,6 +200,7 @@ class EpisodeConfig:
     planner_more_samples: tuple[int, ...] = (1500,)
     planning_clearance: float = 2e-3
     robust_planning: bool = True
+    prune_search: bool = False
     plan_sigma_position: float | None = None
     plan_sigma_yaw: float | None = None
     plan_belief_kind: str = "gaussian"
@@ -247,7 +254,8 @@ class EpisodeConfig:
                   if self.robust_planning else {})
         return {"samples": self.planner_samples, "more_samples": self.planner_more_samples,
                 "clearance": self.planning_clearance, "pick_clearance": self.approach_opening,
-                "finger_clearance": self.handover_opening, **robust}
+                "finger_clearance": self.handover_opening, "prune": self.prune_search,
+                **robust}
 
     def planner_belief(self) -> PlacementBelief:
         """The :class:`planning.uncertainty.PlacementBelief` the planner checks against."""
