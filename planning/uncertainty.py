@@ -276,6 +276,22 @@ class RobustChecker:
             out.append((coal.Box(*(2.0 * half)), T, float(np.linalg.norm(half))))
         return out
 
+    def clears_table(self, grasp: Grasp, width_open: float, z_table: float) -> bool:
+        """Whether the open gripper, swept over the approach, stays above the table.
+
+        Args:
+            grasp: The planned grasp (object frame).
+            width_open: Finger opening, m.
+            z_table: The table plane ``z``, object frame, m.
+        """
+        corners = np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1])).reshape(3, -1).T
+        for shape, T_jaw_box, _ in self.boxes(width_open, self.approach_distance):
+            T = grasp.T_object_grasp @ T_jaw_box
+            z = T[2, :3] @ (corners * np.asarray(shape.halfSide)).T + T[2, 3]
+            if z.min() < z_table - 1e-9:
+                return False
+        return True
+
     def approach_clear(self, T_object_jaw: np.ndarray, width_open: float) -> np.ndarray:
         """``(N,) bool``: open fingers swept over the approach, and the body, miss the object."""
         req, res = coal.CollisionRequest(), coal.CollisionResult()

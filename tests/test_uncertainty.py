@@ -39,6 +39,25 @@ def checker():
     return RobustChecker(l_bar(), HandE(), approach_distance=0.06)
 
 
+def test_a_top_grasp_clears_the_table_and_one_from_below_does_not(checker):
+    top = _top_grasp()
+    assert checker.clears_table(top, 0.05, z_table=0.0)
+    T = top.T_object_grasp.copy()
+    T[:3, :3] = np.column_stack([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    assert not checker.clears_table(Grasp(T, 0.025), 0.05, z_table=0.0)
+    # The same grasp from above clears a table far below and not one above the object.
+    assert not checker.clears_table(top, 0.05, z_table=0.02)
+
+
+def test_physical_limit_is_one_at_no_placement_error_and_falls_with_it():
+    from sim.studies.levels import Level
+    from sim.studies.robustness import physical_limit
+
+    assert physical_limit("l_bar", Level(0.0, 0.0), samples=8) == 1.0
+    wide = physical_limit("l_bar", Level(0.03, math.radians(20)), samples=64)
+    assert 0.0 < wide < 0.9
+
+
 def test_gaussian_belief_is_antithetic_and_box_contains_its_corners():
     g = PlacementBelief(0.002, 0.01, n_samples=40).unit_samples()
     np.testing.assert_allclose(g.mean(axis=0), 0.0, atol=1e-15)

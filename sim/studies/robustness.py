@@ -182,7 +182,7 @@ def physical_limit(obj: str | Part, level: Level, *, samples: int = 200, seed: i
     stroke = cell.gripper.stroke
     fits = np.zeros(len(inv_err), dtype=bool)
     for g in grasps:
-        if not _clears_table(checker, g, stroke, z_table):
+        if not checker.clears_table(g, stroke, z_table):
             continue
         todo = ~fits
         if not todo.any():
@@ -191,17 +191,6 @@ def physical_limit(obj: str | Part, level: Level, *, samples: int = 200, seed: i
         idx = np.flatnonzero(todo)
         fits[idx[check.ok]] = True
     return float(fits.mean())
-
-
-def _clears_table(checker: RobustChecker, g, width: float, z_table: float) -> bool:
-    """The open gripper, swept over the approach, stays above the table (object frame z)."""
-    corners = np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1])).reshape(3, -1).T
-    for shape, T, _ in checker.boxes(width, checker.approach_distance):
-        half = np.array([shape.halfSide[0], shape.halfSide[1], shape.halfSide[2]])
-        pts = (g.T_object_grasp @ T)[:3, :3] @ (corners * half).T
-        if np.min(pts[2] + (g.T_object_grasp @ T)[2, 3]) < z_table - 1e-9:
-            return False
-    return True
 
 
 def _stats(rows: Sequence[EpisodeRow]) -> dict:
