@@ -116,12 +116,22 @@ class PlacementBelief:
     def unit_samples(self) -> np.ndarray:
         """``(N, 3)`` samples of the belief at unit scale, ``[x, y, yaw]`` in units of the sigmas.
 
-        Gaussian: standard normal draws (antithetic pairs, so the set has zero mean); box: the
-        eight corners and six face centres of ``[-1, 1]^3``, then uniform draws inside.
+        Gaussian: standard normal draws in antithetic pairs (so the set has zero mean),
+        whitened so that their second moment is the identity (with 6 samples or more): the
+        spread of the set along every direction of ``[x, y, yaw]`` is then that of the belief.
+        A handover step's jaw offset is close to a linear combination of the three, and 32
+        plain draws can leave one combination narrow: measured on the l_bar at 5 mm / 5 deg
+        (seed 520016), grasp 3's offset had a std of 3.6 mm over the 32 draws against 4.9 mm
+        over 4096, so the planner gave that step 1.0 where 0.90 was right, and the part, placed
+        12.8 mm off, was hit by grasp 3's finger. Box: the eight corners and six face centres
+        of ``[-1, 1]^3``, then uniform draws inside.
         """
         rng = np.random.default_rng(self.seed)
         if self.kind == "gaussian":
             half = rng.standard_normal(size=((self.n_samples + 1) // 2, 3))
+            if len(half) >= 3:
+                L = np.linalg.cholesky(half.T @ half / len(half))
+                half = np.linalg.solve(L, half.T).T
             return np.concatenate([half, -half])[: self.n_samples]
         corners = np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1])).reshape(3, -1).T
         faces = np.concatenate([np.eye(3), -np.eye(3)])

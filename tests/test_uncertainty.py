@@ -61,6 +61,10 @@ def test_physical_limit_is_one_at_no_placement_error_and_falls_with_it():
 def test_gaussian_belief_is_antithetic_and_box_contains_its_corners():
     g = PlacementBelief(0.002, 0.01, n_samples=40).unit_samples()
     np.testing.assert_allclose(g.mean(axis=0), 0.0, atol=1e-15)
+    # Whitened: the spread along every direction of [x, y, yaw] is the belief's.
+    np.testing.assert_allclose(g.T @ g / len(g), np.eye(3), atol=1e-12)
+    np.testing.assert_array_equal(g, PlacementBelief(0.002, 0.01, n_samples=40).unit_samples())
+    assert len(PlacementBelief(0.002, 0.01, n_samples=3).unit_samples()) == 3
     b = PlacementBelief(0.002, 0.01, kind="box", n_samples=10).unit_samples()
     assert len(b) == 24 and np.abs(b).max() <= 1.0
     assert {tuple(c) for c in b[:8]} == {(x, y, z) for x in (-1, 1) for y in (-1, 1)
