@@ -88,6 +88,8 @@ class PlacementBelief:
         kind: ``"gaussian"`` or ``"box"``.
         n_samples: Number of samples that represent the belief (a box adds its 14 extreme poses).
         seed: Seed of the sample set (the planner is deterministic for a given belief).
+        whiten: Whiten the Gaussian draws (:meth:`unit_samples`); ``False``: the plain
+            antithetic draws of before 2026-12-24, to reproduce the plans of that code.
     """
 
     sigma_position: float = 0.002
@@ -95,6 +97,7 @@ class PlacementBelief:
     kind: str = "gaussian"
     n_samples: int = 32
     seed: int = 0
+    whiten: bool = True
 
     def __post_init__(self) -> None:
         for name in ("sigma_position", "sigma_yaw"):
@@ -107,6 +110,9 @@ class PlacementBelief:
         if not (isinstance(self.n_samples, int | np.integer) and self.n_samples >= 1):
             raise ConfigError(f"PlacementBelief.n_samples must be a positive integer, got "
                               f"{self.n_samples!r}")
+        if not isinstance(self.whiten, bool):
+            raise ConfigError(f"PlacementBelief.whiten must be True or False, got "
+                              f"{self.whiten!r}")
 
     @property
     def is_exact(self) -> bool:
@@ -129,7 +135,7 @@ class PlacementBelief:
         rng = np.random.default_rng(self.seed)
         if self.kind == "gaussian":
             half = rng.standard_normal(size=((self.n_samples + 1) // 2, 3))
-            if len(half) >= 3:
+            if self.whiten and len(half) >= 3:
                 L = np.linalg.cholesky(half.T @ half / len(half))
                 half = np.linalg.solve(L, half.T).T
             return np.concatenate([half, -half])[: self.n_samples]

@@ -5,6 +5,7 @@ post-episode checks (which see it from the finger encoders and the pads' contact
 object's pose). The rate over fresh seeds is measured in ``docs/simulation.md``.
 """
 
+import dataclasses
 import math
 
 import numpy as np
@@ -12,7 +13,23 @@ import numpy as np
 from planning.dual_arm import DualArmCell
 from planning.objects import l_bar
 from sim.mujoco.contact import ContactSettings
-from sim.mujoco.episode import Outcome, plan_episode, run_episode
+from sim.mujoco.episode import EpisodeConfig, Outcome, plan_episode, run_episode
+from sim.mujoco.episode_setup import part_of
+
+FIVE_MM = {"placement_sigma_position": 0.005, "placement_sigma_yaw": math.radians(5)}
+
+
+def _plan_of_2026_12_23(obj: str, seed: int, **config):
+    """The plan ``run_episode(obj, seed, **config)`` made with the belief samples of that day.
+
+    The belief's samples are whitened since 2026-12-24, which changes the plans at these seeds;
+    the reproducers keep the plans they were found with.
+    """
+    options = EpisodeConfig(**config).plan_options()
+    options["belief"] = dataclasses.replace(options["belief"], whiten=False)
+    part = part_of(obj)
+    return plan_episode(part.mesh, DualArmCell(), np.random.default_rng(seed),
+                        T_table_object=part.T_table_object, **options)
 
 
 def test_a_grasp_closed_on_the_edges_ends_off_face():
@@ -20,9 +37,9 @@ def test_a_grasp_closed_on_the_edges_ends_off_face():
     # bar's edges. It used to end SUCCESS with every estimate 1.0 mm / 12.6 deg off. With the
     # pad friction of 1.0 it was made with: at the default 0.5 the bar seats and the episode
     # succeeds (docs/simulation.md, "Why parts stayed pinched and turned in the holder").
-    r = run_episode("l_bar", 100030, placement_sigma_position=0.005,
-                    placement_sigma_yaw=math.radians(5),
-                    contact=ContactSettings(friction=(1.0, 0.008, 1e-4)))
+    config = {**FIVE_MM, "contact": ContactSettings(friction=(1.0, 0.008, 1e-4))}
+    r = run_episode("l_bar", 100030, plan=_plan_of_2026_12_23("l_bar", 100030, **config),
+                    **config)
     assert r.outcome is Outcome.OFF_FACE and "grasp 1" in r.message
     assert r.checks.width_error[0] > 2e-3 and r.checks.width_error[2] > 4e-3
     assert abs(r.checks.width_error[1]) < 1e-4  # grasp 2 conformed on its faces
@@ -60,8 +77,9 @@ def test_a_turn_in_the_holding_hand_the_slide_sensor_misses_ends_slipped():
     # stayed at 0.04 mm, the episode ended SUCCESS and the estimate was 0.69 mm / 0.19 deg off.
     # That closing ran at 0.05 m/s, kept here to make the turn (the default, 0.025 m/s on a
     # held part, does not turn it: the next test).
-    r = run_episode("diamond_l", 500014, placement_sigma_position=0.005,
-                    placement_sigma_yaw=math.radians(5), handover_finger_speed=0.05)
+    config = {**FIVE_MM, "handover_finger_speed": 0.05}
+    r = run_episode("diamond_l", 500014, plan=_plan_of_2026_12_23("diamond_l", 500014, **config),
+                    **config)
     assert r.outcome is Outcome.SLIPPED and "turning" in r.message, r.message
     assert r.checks.holder_slide[2] < 2.5e-4  # the slide sensor alone passes it
     # The sensor reads what MuJoCo's truth says the part did in hand b during that closing.
@@ -73,8 +91,8 @@ def test_a_turn_in_the_holding_hand_the_slide_sensor_misses_ends_slipped():
 def test_closing_slowly_on_a_held_part_does_not_turn_it():
     # The episode above at the default handover_finger_speed: the first pad's push no longer
     # turns the part in hand b, and the estimate is at the usual accuracy.
-    r = run_episode("diamond_l", 500014, placement_sigma_position=0.005,
-                    placement_sigma_yaw=math.radians(5))
+    r = run_episode("diamond_l", 500014, plan=_plan_of_2026_12_23("diamond_l", 500014, **FIVE_MM),
+                    **FIVE_MM)
     assert r.outcome is Outcome.SUCCESS, r.message
     assert r.grasps[2].holder_disturbance[1] < math.radians(0.03)  # 0.38 deg at 0.05 m/s
     D = np.linalg.inv(r.T_ref_object_true) @ r.estimates["gtsam"].T_ref_object

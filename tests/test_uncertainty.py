@@ -65,6 +65,8 @@ def test_gaussian_belief_is_antithetic_and_box_contains_its_corners():
     np.testing.assert_allclose(g.T @ g / len(g), np.eye(3), atol=1e-12)
     np.testing.assert_array_equal(g, PlacementBelief(0.002, 0.01, n_samples=40).unit_samples())
     assert len(PlacementBelief(0.002, 0.01, n_samples=3).unit_samples()) == 3
+    plain = PlacementBelief(0.002, 0.01, n_samples=40, whiten=False).unit_samples()
+    assert np.abs(plain.T @ plain / len(plain) - np.eye(3)).max() > 0.05  # the draws as drawn
     b = PlacementBelief(0.002, 0.01, kind="box", n_samples=10).unit_samples()
     assert len(b) == 24 and np.abs(b).max() <= 1.0
     assert {tuple(c) for c in b[:8]} == {(x, y, z) for x in (-1, 1) for y in (-1, 1)
@@ -75,7 +77,7 @@ def test_gaussian_belief_is_antithetic_and_box_contains_its_corners():
 
 
 @pytest.mark.parametrize("bad", [{"sigma_position": -1.0}, {"kind": "uniform"},
-                                 {"n_samples": 0}, {"sigma_yaw": math.nan}])
+                                 {"n_samples": 0}, {"sigma_yaw": math.nan}, {"whiten": "yes"}])
 def test_bad_belief_is_a_named_error(bad):
     with pytest.raises(ConfigError, match=next(iter(bad))):
         PlacementBelief(**bad)
