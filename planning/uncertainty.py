@@ -123,8 +123,9 @@ class PlacementBelief:
         """``(N, 3)`` samples of the belief at unit scale, ``[x, y, yaw]`` in units of the sigmas.
 
         Gaussian: standard normal draws in antithetic pairs (so the set has zero mean),
-        whitened so that their second moment is the identity (with 6 samples or more): the
-        spread of the set along every direction of ``[x, y, yaw]`` is then that of the belief.
+        whitened so that their second moment is the identity (from 5 samples on; exactly for
+        an even count, whose pairs are complete): the spread of the set along every direction
+        of ``[x, y, yaw]`` is then that of the belief.
         A handover step's jaw offset is close to a linear combination of the three, and 32
         plain draws can leave one combination narrow: measured on the l_bar at 5 mm / 5 deg
         (seed 520016), grasp 3's offset had a std of 3.6 mm over the 32 draws against 4.9 mm
