@@ -208,6 +208,7 @@ class _Search:
         self.T_lift[2, 3] += cfg.lift_height
         self.poses = poses
         self.fails: Counter[str] = Counter()
+        self.max_expansions = cfg.max_expansions
         self.subtree_end = cfg.max_expansions
         self.expansions = 0
         self._cache: dict[tuple[str, int, str], _PoseNodes] = {}
@@ -337,7 +338,7 @@ class _Search:
 
     def _tick(self) -> None:
         self.expansions += 1
-        if self.expansions > self.cfg.max_expansions:
+        if self.expansions > self.max_expansions:
             raise _BudgetExhaustedError
         if self.expansions > self.subtree_end:
             raise _SubtreeExhaustedError
@@ -394,7 +395,7 @@ class _Search:
                 self.fails["subtree"] += 1
                 continue
             finally:
-                self.subtree_end = self.cfg.max_expansions
+                self.subtree_end = self.max_expansions
             if found is not None:
                 return found
         return None
@@ -692,6 +693,7 @@ def plan_handover(
         best_search = _Search(cell, collider, T_table, cfg, poses, rng, checker, 0.0)
         best, _ = _search_triplets(best_search, triplets, shuffles, cfg, T_table, cell, t0)
         if best is not None:
+            best = _improved(best, best_search, triplets, shuffles, cfg, T_table, cell, t0)
             best = _certified(best, best_search, checker, cfg)
             raise UncertifiedPlanError(
                 f"no handover plan reaches success probability "
@@ -702,6 +704,7 @@ def plan_handover(
                 cfg.min_success_probability)
     if plan is not None:
         if checker is not None:
+            plan = _improved(plan, search, triplets, shuffles, cfg, T_table, cell, t0)
             plan = _certified(plan, search, checker, cfg)
         _log.info("handover plan found after %d expansions, %.3f s", plan.expansions,
                   plan.planning_time)
@@ -742,6 +745,30 @@ def _search_triplets(search: _Search, triplets: Sequence[Triplet], shuffles, cfg
     except _BudgetExhaustedError:
         return None, True
     return None, False
+
+
+def _improved(plan: RegraspPlan, search: _Search, triplets: Sequence[Triplet], shuffles,
+              cfg: HandoverConfig, T_table: np.ndarray, cell: DualArmCell, t0: float
+              ) -> RegraspPlan:
+    """The most probable plan within ``cfg.improve_expansions`` more expansions.
+
+    Branch and bound on the same tree: each pass asks for a strictly higher probability than
+    the best so far, so the search drops every partial chain at or below it. The caches of
+    ``search`` (IK nodes, robust checks, gripper pairs) carry over between passes.
+    """
+    best = plan
+    search.max_expansions = search.expansions + cfg.improve_expansions
+    p_min = search.p_min
+    while cfg.improve_expansions > 0 and best.success_probability < 1.0 - 1e-12:
+        search.p_min = best.success_probability + 1e-9
+        found, _ = _search_triplets(search, triplets, shuffles, cfg, T_table, cell, t0)
+        if found is None:
+            break
+        best = found
+    search.p_min, search.max_expansions = p_min, cfg.max_expansions
+    return dataclasses.replace(best, expansions=search.expansions,
+                               planning_time=time.perf_counter() - t0,
+                               failures=dict(search.fails))
 
 
 def _certified(plan: RegraspPlan, search: _Search, checker: RobustChecker,

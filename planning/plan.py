@@ -84,6 +84,15 @@ class HandoverConfig:
             but the plans differ: on the 40 x 30 x 20 mm box it finds plans whose receiving
             jaw is horizontal at handover 2, and those fail in MuJoCo (seeds 3000-3019: 8 of
             20 succeed, against 20 of 20; docs/planner.md). Off by default.
+        improve_expansions: With a belief, after the first plan, search on for plans of
+            higher success probability for at most this many further expansions (each found
+            plan raises the bar; the search prunes every partial chain below it, since a
+            chain's probability only falls as steps are added) and return the most probable.
+            0: the first plan, whose probability is only the best within each
+            ``robust_window``. Deterministic (a budget of expansions, not of time). Measured
+            on the l_bar at 5 mm / 5 deg (50 seeds, 32 belief samples): mean plan probability
+            0.878 with 0, 0.908 with 3000 (lowest 0.69 and 0.91); median planning time 0.27 s
+            and 1.66 s (docs/robustness.md).
         n_grasps: Grasps in the plan: 3 (the paper's sequence a-b-a) or 4 (a-b-a-b: after
             grasp 3, arm ``b`` takes the object back from arm ``a`` (at grasp 3's object pose
             unless ``fourth_jaw_axis`` asks for another), with a grasp of grasp 1's group;
@@ -117,6 +126,7 @@ class HandoverConfig:
     subtree_budget: int = 400
     robust_window: int = 16
     prune: bool = False
+    improve_expansions: int = 3000
     n_grasps: int = 3
     fourth_jaw_axis: tuple[float, float, float] | None = None
 
@@ -154,6 +164,11 @@ class HandoverConfig:
             raise ConfigError(f"robust_window must be >= 1, got {self.robust_window!r}")
         if self.subtree_budget < 1:
             raise ConfigError(f"subtree_budget must be >= 1, got {self.subtree_budget!r}")
+        if (isinstance(self.improve_expansions, bool)
+                or not isinstance(self.improve_expansions, int | np.integer)
+                or self.improve_expansions < 0):
+            raise ConfigError(f"improve_expansions must be an int >= 0, got "
+                              f"{self.improve_expansions!r}")
         if self.max_expansions < 1:
             raise ConfigError(f"max_expansions must be >= 1, got {self.max_expansions!r}")
 

@@ -249,3 +249,22 @@ def test_no_plan_at_the_requested_probability_is_a_named_error_with_the_best(tri
                       belief=belief, min_success_probability=0.99, permute_groups=False)
     best = info.value.best
     assert best.success_probability < 0.99 and best.certificate[-1] < 1.0
+
+
+def test_improving_search_returns_a_more_probable_plan_within_its_budget(triplets):
+    # At 10 mm / 10 deg the first plan found is not the most probable one: the branch and
+    # bound pass finds a better one, and spends no more than its budget of expansions.
+    mesh, trip = triplets
+    T = np.eye(4)
+    T[:3, 3] = DualArmCell().pick_center
+    belief = PlacementBelief(0.01, math.radians(10), n_samples=16)
+    plans = {imp: plan_handover(trip, mesh, T, DualArmCell(), np.random.default_rng(1),
+                                belief=belief, pick_clearance=0.0125, finger_clearance=0.0125,
+                                improve_expansions=imp)
+             for imp in (0, 1500)}
+    first, better = plans[0], plans[1500]
+    assert better.success_probability > first.success_probability
+    assert better.success_probability == pytest.approx(np.prod(better.step_probabilities))
+    assert first.expansions < better.expansions <= first.expansions + 1500 + 1
+    with pytest.raises(ConfigError, match="improve_expansions"):
+        HandoverConfig(improve_expansions=-1)
