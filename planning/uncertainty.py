@@ -261,6 +261,9 @@ class RobustChecker:
         self.min_contact_fraction = float(min_contact_fraction)
         self.rays = make_ray_intersector(mesh)
         self.facet_of = facet_labels(mesh)
+        # Plain arrays: trimesh's cached properties verify a hash on every access.
+        self._face_normals = np.array(mesh.face_normals, dtype=float)
+        self._face_v0 = np.array(mesh.vertices, dtype=float)[np.asarray(mesh.faces)[:, 0]]
         self.bvh = coal.BVHModelOBBRSS()
         self.bvh.beginModel(len(mesh.faces), len(mesh.vertices))
         self.bvh.addVertices(np.asarray(mesh.vertices, dtype=float))
@@ -339,13 +342,20 @@ class RobustChecker:
             local[:, 1] = sign * (0.5 * grasp.width + 1e-3)
             pts = np.einsum("nij,cj->nci", T_object_jaw, local)[..., :3].reshape(-1, 3)
             dirs = np.repeat(-sign * T_object_jaw[:, :3, 1], C, axis=0)
-            loc, ray, tri = self.rays.intersects_location(pts, dirs, multiple_hits=False)
+            # The first triangle on each ray (-1: none), and the distance to it along the
+            # ray from its plane: what intersects_location gives, without its per-hit work.
+            tri = np.asarray(self.rays.intersects_first(pts, dirs), dtype=np.int64)
+            ray = np.flatnonzero(tri >= 0)
             hit = np.zeros(N * C, dtype=bool)
             if len(ray):
-                dist = np.linalg.norm(loc - pts[ray], axis=1)
-                good = dist < 1.5e-3
+                t = tri[ray]
+                n_f, v0 = self._face_normals[t], self._face_v0[t]
+                denom = np.einsum("ij,ij->i", dirs[ray], n_f)
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    dist = np.einsum("ij,ij->i", v0 - pts[ray], n_f) / denom
+                good = np.abs(dist) < 1.5e-3
                 if face_facet[side] >= 0:
-                    good &= self.facet_of[tri] == face_facet[side]
+                    good &= self.facet_of[t] == face_facet[side]
                 hit[ray[good]] = True
             frac = np.minimum(frac, hit.reshape(N, C).mean(axis=1))
         ok = frac >= self.min_contact_fraction - 1e-12
