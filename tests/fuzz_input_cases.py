@@ -225,9 +225,10 @@ def _valid_value(name: str, value: object) -> bool:
         return False
     if name == "min_plan_probability":
         return value <= 1
-    positive = ("stiffness", "mass", "inertia", "grip_force", "joint_speed", "carry_speed",
-                "fourth_carry_speed", "finger_speed", "handover_finger_speed",
-                "close_timeout", "sigma_translation", "sigma_rotation", "ik_tolerance")
+    positive = ("stiffness", "mass", "inertia", "grip_force", "joint_speed",
+                "first_carry_speed", "carry_speed", "fourth_carry_speed", "finger_speed",
+                "handover_finger_speed", "close_timeout", "sigma_translation", "sigma_rotation",
+                "ik_tolerance")
     return value > 0 if name in positive else True
 
 

@@ -216,3 +216,26 @@ def test_robust_plan_at_the_default_placement_carries_probabilities(plan):
     assert [s.grasp.T_object_grasp.tolist() for s in again.steps] == [
         s.grasp.T_object_grasp.tolist() for s in r.plan.steps]
     np.testing.assert_array_equal(again.steps[2].q_grasp, r.plan.steps[2].q_grasp)
+
+
+def test_each_hand_approaches_at_the_opening_the_planner_checked():
+    # Receiving hands planned at 9 mm per side, the pick at 12.5: arm a must narrow from grasp
+    # 1's opening to grasp 3's before it approaches grasp 3 (it once kept grasp 1's).
+    from sim.mujoco.scene import SceneIndex
+
+    cfg = {**FAST, "handover_opening": 0.009}
+    seen: list[tuple[np.ndarray, float]] = []
+    index: list[SceneIndex] = []
+
+    def record(model, data):
+        if not index:
+            index.append(SceneIndex.of(model, "a_"))
+        seen.append((data.qpos[index[0].qpos].copy(), 2.0 * data.qpos[index[0].finger_qpos].mean()))
+
+    r = run_episode("l_bar", seed=SEED, on_step=record, **cfg)
+    assert r.outcome is Outcome.SUCCESS, r.message
+    s1, _, s3 = r.plan.steps
+    assert s3.width_open < s1.width_open - 5e-3
+    at_approach = [w for q, w in seen if np.max(np.abs(q - s3.q_approach)) < 2e-3]
+    assert at_approach, "arm a never reached grasp 3's approach configuration"
+    assert np.allclose(at_approach, s3.width_open, atol=3e-4)

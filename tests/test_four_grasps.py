@@ -129,8 +129,9 @@ def test_every_carry_of_a_held_object_after_a_handover_is_a_slow_carry(along_axe
     assert carries <= set(SLOW_CARRIES), carries - set(SLOW_CARRIES)
     cfg = EpisodeConfig()
     assert {k: getattr(cfg, f) for k, f in SLOW_CARRIES.items()} == {
-        "b: carry to handover 3": 0.1, "a: carry to handover 4": 0.1}
-    assert max(cfg.carry_speed, cfg.fourth_carry_speed) < cfg.joint_speed
+        "a: carry to handover 2": 0.5, "b: carry to handover 3": 0.1,
+        "a: carry to handover 4": 0.1}
+    assert max(cfg.first_carry_speed, cfg.carry_speed, cfg.fourth_carry_speed) < cfg.joint_speed
 
 
 def test_the_plan_pictures_show_all_four_grasps(four, tmp_path):

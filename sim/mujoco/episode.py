@@ -80,8 +80,9 @@ _log = logging.getLogger(__name__)
 
 #: The planned carries of an object that a hand holds after a handover, and the
 #: ``EpisodeConfig`` field of their peak joint speed (the other motions run at ``joint_speed``):
-#: hand b's to grasp 3 and, in four-grasp plans, hand a's to grasp 4.
-SLOW_CARRIES = {"b: carry to handover 3": "carry_speed",
+#: hand a's to grasp 2, hand b's to grasp 3 and, in four-grasp plans, hand a's to grasp 4.
+SLOW_CARRIES = {"a: carry to handover 2": "first_carry_speed",
+                "b: carry to handover 3": "carry_speed",
                 "a: carry to handover 4": "fourth_carry_speed"}
 
 
@@ -467,23 +468,25 @@ def _execute(r: _Runner, plan: RegraspPlan, cfg: EpisodeConfig,
     records.append(_grasp(r, a, s1, cfg, admittance=False, holder=None))
     r.holder = a
     r.move(a, s1.q_retreat)
-    r.move(a, s2.q_holder)
+    r.move(a, s2.q_holder, speed=getattr(cfg, SLOW_CARRIES["a: carry to handover 2"]))
     r.open(b, s2.width_open)
     r.move(b, s2.q_approach)
     r.move_line(b, s2.q_grasp)
     records.append(_grasp(r, b, s2, cfg, admittance=cfg.admittance, holder=a))
     # The receiver keeps its conformed pose from here on: its admittance is frozen.
     r.holder = None
-    r.open(a, s1.width_open)
+    r.open(a, motions["a: release 2"].width)
     r.holder = b
     r.move_line(a, s2.q_holder_retreat)
     if "b: carry to handover 3" in motions:
         r.move(b, s3.q_holder, speed=getattr(cfg, SLOW_CARRIES["b: carry to handover 3"]))
+    # The planner checked grasp 3's approach at its own opening, not at the release width.
+    r.open(a, s3.width_open)
     r.move(a, s3.q_approach)
     r.move_line(a, s3.q_grasp)
     records.append(_grasp(r, a, s3, cfg, admittance=cfg.admittance, holder=b))
     r.holder = None
-    r.open(b, s2.width_open)
+    r.open(b, motions["b: release 3"].width)
     r.holder = a
     r.move_line(b, s3.q_holder_retreat)
     r.wait(0.3)
@@ -498,7 +501,7 @@ def _execute(r: _Runner, plan: RegraspPlan, cfg: EpisodeConfig,
         r.move_line(b, s4.q_grasp)
         records.append(_grasp(r, b, s4, cfg, admittance=cfg.admittance, holder=a))
         r.holder = None
-        r.open(a, s3.width_open)
+        r.open(a, motions["a: release 4"].width)
         r.holder = b
         r.move_line(a, s4.q_holder_retreat)
         r.wait(0.3)

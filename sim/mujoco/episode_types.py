@@ -76,6 +76,12 @@ class EpisodeConfig:
             ``z_bracket``'s 20 mm flange turned 0.11-0.17 deg in hand b on grasp 3 (seeds 623,
             630, 634, 637, ``SLIPPED``), at 0.025 m/s 0.0003-0.0016 deg (docs/objects.md).
         joint_speed: Peak joint speed of the planned motions, rad/s.
+        first_carry_speed: Peak joint speed while arm a carries the object from the table to
+            the pose of grasp 2, rad/s. At ``joint_speed`` (1.5 rad/s) the L bar at
+            5 mm / 5 deg, held by grasp 1 at the top of its upright arm (the grasp least moved
+            by the placement's yaw, so the most probable plans take it), slid out of hand a
+            during that carry on 3 of 50 seeds (600030, 600037, 600038: ``DROPPED``, the part
+            0.85 mm down the pads in 2 s); at 0.5 rad/s all three succeed.
         carry_speed: Peak joint speed while arm b carries the object to the pose of grasp 3,
             rad/s. Slower than ``joint_speed``: hand b's pads hold a part they have just
             conformed to, and with pad friction 0.5 the user's 40 x 30 x 20 mm box slid
@@ -129,6 +135,9 @@ class EpisodeConfig:
             40 x 30 x 20 mm box its plans give more of the receiving grasps with a horizontal
             jaw, which fail in MuJoCo (box seeds 3000-3019: 8 of 20 against 20 of 20;
             docs/planner.md). Off by default.
+        plan_improve_expansions: After the first plan, search this many more expansions for
+            more probable ones (:class:`planning.plan.HandoverConfig` ``improve_expansions``);
+            0 takes the first plan.
         plan_sigma_position: The planner's belief about the placement slide, m (std or box
             half-width); ``None``: the episode's ``placement_sigma_position``.
         plan_sigma_yaw: Same for the yaw, rad; ``None``: ``placement_sigma_yaw``.
@@ -144,7 +153,12 @@ class EpisodeConfig:
             along the receiving jaw's axis: at the planner's former 6 mm per side a receiving
             finger grazed the part and knocked it out of the holding hand (diamond L, seeds
             100002, 100013, 100022 and 100041 of 100000-100049: DROPPED or NO_CONTACT at 6 mm,
-            SUCCESS at 9 mm). Wider still, the receiving hand collides with the holding one
+            SUCCESS at 9 mm). The executor approaches each handover grasp at exactly this
+            opening, the one the planner checked (it once reopened arm ``a`` to grasp 1's
+            opening for grasp 3). The default is grasp 1's 12.5 mm: on the l_bar at
+            5 mm / 5 deg grasp 3's jaw met the part up to 12.7 mm off its plan, and with the
+            executor at the planned opening 9 mm gave 42 of 50 successes, 12.5 mm 44 of 50
+            (seeds 520000-520049). Wider, the receiving hand collides with the holding one
             more often and fewer plans exist.
         ik_tolerance: Largest joint-space-solver miss that still counts as reached, m and rad
             (norm of ``log6``): a plan configuration whose FK misses its planned jaw pose, or an
@@ -181,6 +195,7 @@ class EpisodeConfig:
     finger_speed: float = 0.05
     handover_finger_speed: float = 0.025
     joint_speed: float = 1.5
+    first_carry_speed: float = 0.5
     carry_speed: float = 0.1
     fourth_carry_speed: float = 0.1
     straight_approach: bool = True
@@ -201,13 +216,14 @@ class EpisodeConfig:
     planning_clearance: float = 2e-3
     robust_planning: bool = True
     prune_search: bool = False
+    plan_improve_expansions: int = 3000
     plan_sigma_position: float | None = None
     plan_sigma_yaw: float | None = None
     plan_belief_kind: str = "gaussian"
     plan_belief_samples: int = 32
     min_plan_probability: float = 0.0
     approach_opening: float = 0.0125
-    handover_opening: float = 0.009
+    handover_opening: float = 0.0125
     ik_tolerance: float = 1e-4
     check_width_tolerance: float = 5e-5
     check_slide_tolerance: float = 2.5e-4
@@ -224,6 +240,9 @@ class EpisodeConfig:
         if not 0.0 <= self.min_plan_probability <= 1.0:
             raise SimConfigError(f"EpisodeConfig.min_plan_probability must be in [0, 1], got "
                                  f"{self.min_plan_probability!r}")
+        if self.plan_improve_expansions < 0:
+            raise SimConfigError(f"EpisodeConfig.plan_improve_expansions must be >= 0, got "
+                                 f"{self.plan_improve_expansions!r}")
         if self.plan_belief_kind not in ("gaussian", "box"):
             raise SimConfigError(f"EpisodeConfig.plan_belief_kind must be 'gaussian' or 'box', "
                                  f"got {self.plan_belief_kind!r}")
@@ -232,10 +251,10 @@ class EpisodeConfig:
             if v is not None and not (math.isfinite(v) and v >= 0):
                 raise SimConfigError(f"EpisodeConfig.{name} must be None or finite and >= 0, "
                                      f"got {v!r}")
-        for name in ("stiffness", "mass", "inertia", "grip_force", "joint_speed", "carry_speed",
-                     "fourth_carry_speed", "finger_speed", "handover_finger_speed",
-                     "close_timeout", "sigma_translation", "sigma_rotation", "ik_tolerance",
-                     "planner_samples", "plan_belief_samples"):
+        for name in ("stiffness", "mass", "inertia", "grip_force", "joint_speed",
+                     "first_carry_speed", "carry_speed", "fourth_carry_speed", "finger_speed",
+                     "handover_finger_speed", "close_timeout", "sigma_translation",
+                     "sigma_rotation", "ik_tolerance", "planner_samples", "plan_belief_samples"):
             if not getattr(self, name) > 0:
                 raise SimConfigError(f"EpisodeConfig.{name} must be > 0, got "
                                      f"{getattr(self, name)!r}")
@@ -250,7 +269,8 @@ class EpisodeConfig:
         CLI, the benchmarks) and must get the same plan.
         """
         robust = ({"belief": self.planner_belief(),
-                   "min_success_probability": self.min_plan_probability}
+                   "min_success_probability": self.min_plan_probability,
+                   "improve_expansions": self.plan_improve_expansions}
                   if self.robust_planning else {})
         return {"samples": self.planner_samples, "more_samples": self.planner_more_samples,
                 "clearance": self.planning_clearance, "pick_clearance": self.approach_opening,
