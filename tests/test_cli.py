@@ -248,6 +248,18 @@ def test_robustness_and_simulate_take_a_prune_flag():
         assert build_parser().parse_args([cmd, "--prune"]).prune is True
 
 
+def test_robustness_and_simulate_take_the_improving_search_budget(capsys):
+    from sim.cli import build_parser
+    from sim.mujoco.episode_types import EpisodeConfig
+
+    for cmd in ("robustness", "simulate"):
+        args = build_parser().parse_args([cmd])
+        assert args.improve_expansions == EpisodeConfig().plan_improve_expansions
+        assert build_parser().parse_args([cmd, "--improve-expansions", "0"]).improve_expansions == 0
+        code, _, err = _run(capsys, cmd, "--improve-expansions", "-1")
+        assert code == 2 and "--improve-expansions must be >= 0, got -1" in err
+
+
 def test_robustness_rejects_a_malformed_level(capsys):
     with pytest.raises(SystemExit) as info:
         main(["robustness", "--levels", "5mm", "--episodes", "1"])

@@ -21,7 +21,7 @@ __all__ = ["check_args"]
 #: Options that count something: at least 1.
 _COUNTS = ("trials", "sweep_trials", "episodes", "limit_samples")
 #: Options that are a non-negative integer.
-_NON_NEGATIVE_INTS = ("seed", "workers", "rest")
+_NON_NEGATIVE_INTS = ("seed", "workers", "rest", "improve_expansions")
 #: Options that are a finite number >= 0 (mm, deg, kg/m^3 as the help says).
 _NON_NEGATIVE_FLOATS = ("clearance_mm", "noise_mm", "noise_deg")
 #: Input files that must exist before the work starts.

@@ -47,6 +47,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--prune", action="store_true",
                    help="plan with the pruned handover search (bounded planning time on the "
                    "L objects; worse plans on some parts: docs/planner.md)")
+    p.add_argument("--improve-expansions", type=int, default=3000, metavar="N",
+                   help="after the first plan, search N more expansions for a more probable "
+                   "one (0: the first plan; docs/robustness.md)")
     p.add_argument("--append", action="store_true",
                    help="add to the episodes already in OUT/episodes.json (same object, level "
                    "and seed: replaced) and write the report over all of them")
@@ -80,7 +83,8 @@ def run(args: argparse.Namespace, out: IO[str]) -> int:
         rows = run_study(objects, args.levels, episodes=args.episodes, seed=args.seed,
                          executor=executor, progress=advance,
                          min_plan_probability=args.min_plan_probability,
-                         prune_search=args.prune)
+                         prune_search=args.prune,
+                         plan_improve_expansions=args.improve_expansions)
     folder = out_dir(args.out)
     if args.append:
         rows = merge_rows(load_rows(folder / "episodes.json"), rows)

@@ -46,6 +46,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    "aluminium)")
     p.add_argument("--prune", action="store_true",
                    help="plan with the pruned handover search (docs/planner.md)")
+    p.add_argument("--improve-expansions", type=int, default=3000, metavar="N",
+                   help="after the first plan, search N more expansions for a more probable "
+                   "one (0: the first plan; docs/robustness.md)")
     p.add_argument("--out", default="out/simulate", help="output directory")
     p.add_argument("--video", default=None, metavar="FILE",
                    help="write a video of the episode (.mp4 or .gif) into the output directory")
@@ -81,7 +84,7 @@ def run(args: argparse.Namespace, out: IO[str]) -> int:
     # one run_episode would make.
     config = {"admittance": not args.position_control,
               "planning_clearance": args.clearance_mm * 1e-3, "contact": contact,
-              "prune_search": args.prune}
+              "prune_search": args.prune, "plan_improve_expansions": args.improve_expansions}
     try:
         plan = plan_episode(part.mesh, cell, np.random.default_rng(args.seed),
                             T_table_object=part.T_table_object,
