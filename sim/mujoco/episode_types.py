@@ -80,8 +80,8 @@ class EpisodeConfig:
             the pose of grasp 2, rad/s. At ``joint_speed`` (1.5 rad/s) the L bar at
             5 mm / 5 deg, held by grasp 1 at the top of its upright arm (the grasp least moved
             by the placement's yaw, so the most probable plans take it), slid out of hand a
-            during that carry on 3 of 50 seeds (600030, 600037, 600038: ``DROPPED``, the part
-            0.85 mm down the pads in 2 s); at 0.5 rad/s all three succeed.
+            during that carry on 2 of 50 seeds (600030, 600038: ``DROPPED``, the part 0.85 mm
+            down the pads in 2 s); at 0.5 rad/s both succeed.
         carry_speed: Peak joint speed while arm b carries the object to the pose of grasp 3,
             rad/s. Slower than ``joint_speed``: hand b's pads hold a part they have just
             conformed to, and with pad friction 0.5 the user's 40 x 30 x 20 mm box slid
