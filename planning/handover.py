@@ -5,8 +5,9 @@ Grasp 1 (arm ``"a"``) picks the object from the table, grasp 2 (arm ``"b"``) tak
 ``n_grasps=4`` (calibration sequences, a-b-a-b) arm ``"b"`` then takes it once more, at grasp
 3's pose or another, with a grasp of grasp 1's group (``_Search._handover_4``). The search
 is depth first over triplets (and the orders of their groups), grasps within each group,
-candidate handover object poses and IK branches, and returns the first plan whose every
-configuration and every joint-space motion between them is collision free. Single-arm results
+candidate handover object poses and IK branches, for a plan whose every configuration and
+every joint-space motion between them is collision free: the first one found, or with a belief
+the most probable within ``HandoverConfig.improve_expansions`` more expansions. Single-arm results
 for a (arm, grasp, handover pose) node are cached, so a node that failed once is skipped.
 
 Every configuration is exact analytic IK: ``cell.fk_grasp(arm, q_grasp) == T_world_object @
@@ -482,7 +483,8 @@ class _Search:
     def _handover_3(self, grasps, step1, step2, h2, motions):
         A, B = self.arm_a, self.arm_b
         g2, q_rel2 = step2.grasp, step2.q_holder_retreat
-        w1 = step1.width_open
+        # Arm a stands at its release-2 opening (the executor's) while b carries.
+        w1 = self.width_open(step1.grasp)
         for h3 in self.order_poses(B, g2, first=h2):
             if h3 == h2:
                 # B keeps the object where it took it; its back-off there is its approach.
@@ -641,7 +643,7 @@ def plan_handover(
     rng: np.random.Generator,
     **config: object,
 ) -> RegraspPlan:
-    """Search the first feasible three-grasp (or four-grasp) handover plan over ranked triplets.
+    """Search a feasible three-grasp (or four-grasp) handover plan over ranked triplets.
 
     Args:
         triplets: Ranked triplets (best first), e.g. from ``planning.rank_triplets``.
@@ -653,7 +655,8 @@ def plan_handover(
         **config: Fields of :class:`HandoverConfig`.
 
     Returns:
-        The first feasible :class:`RegraspPlan`.
+        The first feasible :class:`RegraspPlan`; with a ``belief``, the most probable one found
+        within ``improve_expansions`` further expansions.
 
     Raises:
         ConfigError: On a bad configuration value or an empty triplet list.
@@ -754,18 +757,25 @@ def _improved(plan: RegraspPlan, search: _Search, triplets: Sequence[Triplet], s
 
     Branch and bound on the same tree: each pass asks for a strictly higher probability than
     the best so far, so the search drops every partial chain at or below it. The caches of
-    ``search`` (IK nodes, robust checks, gripper pairs) carry over between passes.
+    ``search`` (IK nodes, robust checks, gripper pairs) carry over between passes; motion
+    checks do not, so a pass re-checks the motions of the prefixes it visits again, and the
+    failure counts of the result are summed over the passes. The budget bounds expansions, not
+    the robust checks of the first grasps each pass scores, so the time is not strictly bounded.
+    A strictly more probable plan wins whatever its triplet's rank: probability first, then eq.
+    (1) / information (which only orders ties).
     """
     best = plan
-    search.max_expansions = search.expansions + cfg.improve_expansions
     p_min = search.p_min
-    while cfg.improve_expansions > 0 and best.success_probability < 1.0 - 1e-12:
-        search.p_min = best.success_probability + 1e-9
-        found, _ = _search_triplets(search, triplets, shuffles, cfg, T_table, cell, t0)
-        if found is None:
-            break
-        best = found
-    search.p_min, search.max_expansions = p_min, cfg.max_expansions
+    search.max_expansions = search.expansions + cfg.improve_expansions
+    try:
+        while cfg.improve_expansions > 0 and best.success_probability < 1.0 - 1e-12:
+            search.p_min = best.success_probability + 1e-9
+            found, _ = _search_triplets(search, triplets, shuffles, cfg, T_table, cell, t0)
+            if found is None:
+                break
+            best = found
+    finally:
+        search.p_min, search.max_expansions = p_min, cfg.max_expansions
     return dataclasses.replace(best, expansions=search.expansions,
                                planning_time=time.perf_counter() - t0,
                                failures=dict(search.fails))

@@ -38,7 +38,9 @@ class HandoverConfig:
         handover_poses: ``(P, 4, 4)`` candidate object poses in the world for the handovers, m;
             ``None`` uses :func:`planning.handover.handover_poses` around the cell's handover
             centre.
-        max_expansions: Budget of search nodes before giving up.
+        max_expansions: Budget of search nodes before giving up (for the first plan; the
+            improving search of ``improve_expansions`` comes on top, and a search that fails
+            ``min_success_probability`` runs once more without it, with its own budget).
         clearance: Margin by which the gripper (body and fingers) must clear the object and
             the other arm on every planned configuration, m. 0 plans with the cell's own
             collision model, whose fingers are shrunk by ``cell.finger_margin`` so a resting

@@ -353,7 +353,7 @@ class RobustChecker:
                 denom = np.einsum("ij,ij->i", dirs[ray], n_f)
                 with np.errstate(divide="ignore", invalid="ignore"):
                     dist = np.einsum("ij,ij->i", v0 - pts[ray], n_f) / denom
-                good = np.abs(dist) < 1.5e-3
+                good = (dist > -1e-9) & (dist < 1.5e-3)
                 if face_facet[side] >= 0:
                     good &= self.facet_of[t] == face_facet[side]
                 hit[ray[good]] = True

@@ -220,7 +220,8 @@ def _valid_value(name: str, value: object) -> bool:
     if name in ("plan_sigma_position", "plan_sigma_yaw"):
         return value is None or (real and math.isfinite(value) and value >= 0)
     if isinstance(default, int):
-        return isinstance(value, numbers.Integral) and real and value > 0
+        low = 0 if name == "plan_improve_expansions" else 1  # 0: the first plan
+        return isinstance(value, numbers.Integral) and real and value >= low
     if not (real and math.isfinite(value) and value >= 0):
         return False
     if name == "min_plan_probability":
@@ -278,7 +279,8 @@ CLI_OPTIONS = {
     "simulate": {"--object": ["l_bar", "cube"], "--mesh": ["/nonexistent.stl"],
                  "--scale": _NUMBERS, "--seed": _NUMBERS, "--clearance-mm": _NUMBERS,
                  "--density": _NUMBERS, "--video": ["a.avi", "a.mp4", "a", "a.gif"],
-                 "--position-control": None, "--json": None},
+                 "--position-control": None, "--json": None, "--prune": None,
+                 "--improve-expansions": _NUMBERS},
     "estimate": {"": ["/nonexistent.json", "", "x"], "--method": ["gtsam", "all", "x", "3"],
                  "--robust": ["huber", "x", ""], "--calibration": ["/nonexistent.json"],
                  "--json": None},
@@ -295,7 +297,8 @@ CLI_OPTIONS = {
     "robustness": {"--objects": ["l_bar", "cube"], "--levels": ["0:0", "2:1.5", "x", "-1:0",
                                                                  "nan:1"],
                    "--episodes": _NUMBERS, "--seed": _NUMBERS, "--limit-samples": _NUMBERS,
-                   "--min-plan-probability": _NUMBERS, "--workers": _NUMBERS},
+                   "--min-plan-probability": _NUMBERS, "--workers": _NUMBERS,
+                   "--prune": None, "--improve-expansions": _NUMBERS},
 }
 
 
@@ -319,7 +322,8 @@ def cli_cases(draw):
 
 #: Options whose value must be a non-negative integer (>= 1 for counts) or a finite number.
 _CLI_INTS = {"--seed": 0, "--seeds": 0, "--rest": 0, "--workers": 0, "--trials": 1,
-             "--sweep-trials": 1, "--episodes": 1, "--limit-samples": 1}
+             "--sweep-trials": 1, "--episodes": 1, "--limit-samples": 1,
+             "--improve-expansions": 0}
 _CLI_FLOATS = ("--scale", "--yaw-deg", "--clearance-mm", "--density", "--noise-mm",
                "--noise-deg", "--min-plan-probability")
 

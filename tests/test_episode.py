@@ -239,3 +239,15 @@ def test_each_hand_approaches_at_the_opening_the_planner_checked():
     at_approach = [w for q, w in seen if np.max(np.abs(q - s3.q_approach)) < 2e-3]
     assert at_approach, "arm a never reached grasp 3's approach configuration"
     assert np.allclose(at_approach, s3.width_open, atol=3e-4)
+
+
+def test_a_plan_without_the_executed_motions_is_a_named_error(plan):
+    import dataclasses
+
+    from sim.errors import SimConfigError
+
+    plan_, T = plan
+    cut = dataclasses.replace(plan_, motions=tuple(m for m in plan_.motions
+                                                   if m.label != "a: release 2"))
+    with pytest.raises(SimConfigError, match="a: release 2"):
+        run_episode("l_bar", seed=SEED, plan=(cut, T), **FAST)

@@ -78,7 +78,7 @@ __all__ = ["EpisodeConfig", "EpisodeResult", "GraspRecord", "Outcome", "plan_epi
 
 _log = logging.getLogger(__name__)
 
-#: The planned carries of an object that a hand holds after a handover, and the
+#: The planned carries of an object in a hand (after the pick or a handover), and the
 #: ``EpisodeConfig`` field of their peak joint speed (the other motions run at ``joint_speed``):
 #: hand a's to grasp 2, hand b's to grasp 3 and, in four-grasp plans, hand a's to grasp 4.
 SLOW_CARRIES = {"a: carry to handover 2": "first_carry_speed",
@@ -455,6 +455,13 @@ def _check_arguments(*, cell: object, plan: object, on_step: object, errors: obj
                                  and np.shape(plan[1]) == (4, 4)):
         raise SimConfigError(f"plan must be a (RegraspPlan, (4, 4) pose) pair from "
                              f"plan_episode, got {type(plan).__name__}")
+    if plan is not None:
+        labels = {m.label for m in plan[0].motions}
+        need = {"a: approach 1", "a: release 2", "b: release 3"} | (
+            {"a: release 4"} if len(plan[0].steps) > 3 else set())
+        if not need <= labels:
+            raise SimConfigError(f"plan lacks the motions {sorted(need - labels)} that the "
+                                 f"executor runs (plans from plan_episode have them)")
 
 
 def _execute(r: _Runner, plan: RegraspPlan, cfg: EpisodeConfig,

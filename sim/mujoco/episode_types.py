@@ -153,13 +153,15 @@ class EpisodeConfig:
             along the receiving jaw's axis: at the planner's former 6 mm per side a receiving
             finger grazed the part and knocked it out of the holding hand (diamond L, seeds
             100002, 100013, 100022 and 100041 of 100000-100049: DROPPED or NO_CONTACT at 6 mm,
-            SUCCESS at 9 mm). The executor approaches each handover grasp at exactly this
-            opening, the one the planner checked (it once reopened arm ``a`` to grasp 1's
-            opening for grasp 3). The default is grasp 1's 12.5 mm: on the l_bar at
+            SUCCESS at 9 mm). The executor approaches each handover grasp at its plan's opening
+            (this one, for plans made with :meth:`plan_options`, as ``run_episode`` makes
+            them), the one the planner checked; it once reopened arm ``a`` to grasp 1's
+            opening for grasp 3. The default is grasp 1's 12.5 mm: on the l_bar at
             5 mm / 5 deg grasp 3's jaw met the part up to 12.7 mm off its plan, and with the
             executor at the planned opening 9 mm gave 42 of 50 successes, 12.5 mm 44 of 50
-            (seeds 520000-520049). Wider, the receiving hand collides with the holding one
-            more often and fewer plans exist.
+            (seeds 520000-520049; within one standard error, but the wider opening also
+            raised the mean plan probability from 0.82 to 0.88). Wider, the receiving hand
+            collides with the holding one more often and fewer plans exist.
         ik_tolerance: Largest joint-space-solver miss that still counts as reached, m and rad
             (norm of ``log6``): a plan configuration whose FK misses its planned jaw pose, or an
             admittance target the damped least squares cannot follow, ends the episode with
