@@ -17,6 +17,10 @@ from sim.mujoco.episode import EpisodeConfig, Outcome, plan_episode, run_episode
 from sim.mujoco.episode_setup import part_of
 
 FIVE_MM = {"placement_sigma_position": 0.005, "placement_sigma_yaw": math.radians(5)}
+#: The episode options of 2026-12-23 that have new defaults since: the first plan found, 9 mm
+#: receiving openings, the carry from the table at the motions' speed.
+OF_2026_12_23 = {"plan_improve_expansions": 0, "handover_opening": 0.009,
+                 "first_carry_speed": 1.5}
 
 
 def _plan_of_2026_12_23(obj: str, seed: int, **config):
@@ -37,7 +41,10 @@ def test_a_grasp_closed_on_the_edges_ends_off_face():
     # bar's edges. It used to end SUCCESS with every estimate 1.0 mm / 12.6 deg off. With the
     # pad friction of 1.0 it was made with: at the default 0.5 the bar seats and the episode
     # succeeds (docs/simulation.md, "Why parts stayed pinched and turned in the holder").
-    config = {**FIVE_MM, "contact": ContactSettings(friction=(1.0, 0.008, 1e-4))}
+    # Its grasp 3 was approached at the 50 mm of grasp 1 (the executor's opening of that day),
+    # the receiving opening that gives now.
+    config = {**FIVE_MM, **OF_2026_12_23, "handover_opening": 0.0125,
+              "contact": ContactSettings(friction=(1.0, 0.008, 1e-4))}
     r = run_episode("l_bar", 100030, plan=_plan_of_2026_12_23("l_bar", 100030, **config),
                     **config)
     assert r.outcome is Outcome.OFF_FACE and "grasp 1" in r.message
@@ -77,7 +84,7 @@ def test_a_turn_in_the_holding_hand_the_slide_sensor_misses_ends_slipped():
     # stayed at 0.04 mm, the episode ended SUCCESS and the estimate was 0.69 mm / 0.19 deg off.
     # That closing ran at 0.05 m/s, kept here to make the turn (the default, 0.025 m/s on a
     # held part, does not turn it: the next test).
-    config = {**FIVE_MM, "handover_finger_speed": 0.05}
+    config = {**FIVE_MM, **OF_2026_12_23, "handover_finger_speed": 0.05}
     r = run_episode("diamond_l", 500014, plan=_plan_of_2026_12_23("diamond_l", 500014, **config),
                     **config)
     assert r.outcome is Outcome.SLIPPED and "turning" in r.message, r.message
@@ -91,8 +98,9 @@ def test_a_turn_in_the_holding_hand_the_slide_sensor_misses_ends_slipped():
 def test_closing_slowly_on_a_held_part_does_not_turn_it():
     # The episode above at the default handover_finger_speed: the first pad's push no longer
     # turns the part in hand b, and the estimate is at the usual accuracy.
-    r = run_episode("diamond_l", 500014, plan=_plan_of_2026_12_23("diamond_l", 500014, **FIVE_MM),
-                    **FIVE_MM)
+    config = {**FIVE_MM, **OF_2026_12_23}
+    r = run_episode("diamond_l", 500014, plan=_plan_of_2026_12_23("diamond_l", 500014, **config),
+                    **config)
     assert r.outcome is Outcome.SUCCESS, r.message
     assert r.grasps[2].holder_disturbance[1] < math.radians(0.03)  # 0.38 deg at 0.05 m/s
     D = np.linalg.inv(r.T_ref_object_true) @ r.estimates["gtsam"].T_ref_object
