@@ -79,6 +79,18 @@ def part_name(args: argparse.Namespace) -> str:
     return args.object if args.mesh is None else str(args.mesh)
 
 
+#: ``EpisodeConfig().plan_improve_expansions``, kept here so that parsing imports no planner
+#: (tests/test_cli.py checks that the two agree).
+IMPROVE_EXPANSIONS = 3000
+
+
+def add_improve_argument(p: argparse.ArgumentParser) -> None:
+    """``--improve-expansions`` for subcommands that plan episodes."""
+    p.add_argument("--improve-expansions", type=int, default=IMPROVE_EXPANSIONS, metavar="N",
+                   help="after the first plan, search N more expansions for a more probable "
+                   "one (0: the first plan; docs/robustness.md)")
+
+
 def add_executor_arguments(p: argparse.ArgumentParser) -> None:
     """``--workers`` and ``--scheduler`` for subcommands that run Monte Carlo trials."""
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1,

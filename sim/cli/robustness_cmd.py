@@ -8,6 +8,7 @@ from typing import IO
 from planning.parts import Part, part_names
 from sim.cli.common import (
     add_executor_arguments,
+    add_improve_argument,
     add_mesh_arguments,
     make_executor,
     mesh_part_from_args,
@@ -47,9 +48,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--prune", action="store_true",
                    help="plan with the pruned handover search (bounded planning time on the "
                    "L objects; worse plans on some parts: docs/planner.md)")
-    p.add_argument("--improve-expansions", type=int, default=3000, metavar="N",
-                   help="after the first plan, search N more expansions for a more probable "
-                   "one (0: the first plan; docs/robustness.md)")
+    add_improve_argument(p)
     p.add_argument("--append", action="store_true",
                    help="add to the episodes already in OUT/episodes.json (same object, level "
                    "and seed: replaced) and write the report over all of them")

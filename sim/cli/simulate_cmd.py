@@ -11,7 +11,14 @@ import numpy as np
 
 import estimator
 from planning.errors import NoHandoverPlanError
-from sim.cli.common import add_part_arguments, out_dir, part_from_args, part_name, with_suggestion
+from sim.cli.common import (
+    add_improve_argument,
+    add_part_arguments,
+    out_dir,
+    part_from_args,
+    part_name,
+    with_suggestion,
+)
 from sim.cli.estimate_cmd import format_estimate
 from sim.cli.serialize import estimate_to_dict, to_jsonable
 
@@ -46,9 +53,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    "aluminium)")
     p.add_argument("--prune", action="store_true",
                    help="plan with the pruned handover search (docs/planner.md)")
-    p.add_argument("--improve-expansions", type=int, default=3000, metavar="N",
-                   help="after the first plan, search N more expansions for a more probable "
-                   "one (0: the first plan; docs/robustness.md)")
+    add_improve_argument(p)
     p.add_argument("--out", default="out/simulate", help="output directory")
     p.add_argument("--video", default=None, metavar="FILE",
                    help="write a video of the episode (.mp4 or .gif) into the output directory")

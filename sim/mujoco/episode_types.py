@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from estimator import GraspObservation, PoseEstimate
-from planning.plan import RegraspPlan
+from planning.plan import HandoverConfig, RegraspPlan
 from planning.uncertainty import PlacementBelief
 from sim.errors import SimConfigError
 from sim.mujoco.config_checks import check_typed_fields
@@ -136,8 +136,8 @@ class EpisodeConfig:
             jaw, which fail in MuJoCo (box seeds 3000-3019: 8 of 20 against 20 of 20;
             docs/planner.md). Off by default.
         plan_improve_expansions: After the first plan, search this many more expansions for
-            more probable ones (:class:`planning.plan.HandoverConfig` ``improve_expansions``);
-            0 takes the first plan.
+            more probable ones (:class:`planning.plan.HandoverConfig` ``improve_expansions``,
+            whose default it takes); 0 takes the first plan.
         plan_sigma_position: The planner's belief about the placement slide, m (std or box
             half-width); ``None``: the episode's ``placement_sigma_position``.
         plan_sigma_yaw: Same for the yaw, rad; ``None``: ``placement_sigma_yaw``.
@@ -218,7 +218,7 @@ class EpisodeConfig:
     planning_clearance: float = 2e-3
     robust_planning: bool = True
     prune_search: bool = False
-    plan_improve_expansions: int = 3000
+    plan_improve_expansions: int = HandoverConfig.improve_expansions
     plan_sigma_position: float | None = None
     plan_sigma_yaw: float | None = None
     plan_belief_kind: str = "gaussian"
